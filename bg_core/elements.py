@@ -20,6 +20,7 @@ __all__ = [
     "ELEMENT_SPECS",
     "LAW_SYMBOLS",
     "make_element",
+    "state_name",
 ]
 
 #: The element-local variables a constitutive law may use.  They are distinct from every
@@ -294,3 +295,36 @@ def make_element(
         ports = ("1", "2")
     clean = {key: _number(v) for key, v in exprs.items()}
     return Element(name, k, MappingProxyType(dict(clean)), law, tuple(ports), matrix, unit)
+
+
+def state_name(element: str, kind: ElementKind, port: str | None = None) -> str:
+    """Name of the state of a storage element: ``p_`` for I, ``q_`` for C.
+
+    Capsule prefixes stay in front (``motor.L_s`` -> ``motor.p_L_s``); field states add
+    the port (``motor.L.ds`` -> ``motor.p_L_ds``).
+
+    Parameters
+    ----------
+    element : str
+        Element name.
+    kind : ElementKind
+        I, C, IF or CF.
+    port : str, optional
+        Field port.
+
+    Returns
+    -------
+    str
+        The state name.
+
+    Examples
+    --------
+    >>> state_name("motor.L_s", ElementKind.I)
+    'motor.p_L_s'
+    >>> state_name("C1", ElementKind.C)
+    'q_C1'
+    """
+    letter = "p" if kind in (ElementKind.I, ElementKind.IF) else "q"
+    prefix, _, local = element.rpartition(".")
+    base = f"{letter}_{local}" + (f"_{port}" if port is not None else "")
+    return f"{prefix}.{base}" if prefix else base
