@@ -1,0 +1,228 @@
+"""Subcommands on one model: check, equations, simulate, draw."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any
+
+from bg_core.exceptions import DataError, SimulationError
+from prognosis.cli._common import (
+    add_format,
+    check_out_path,
+    emit,
+    emit_table,
+    load_model_arg,
+    say,
+)
+
+__all__ = ["register"]
+
+
+def register(sub: Any) -> None:
+    """Register the model subcommands.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subcommand collection.
+    """
+    p = sub.add_parser("check", help="validate a model and assign causality")
+    p.add_argument("model", help="model file (.toml) or shipped model name")
+    p.add_argument("--derivative", action="store_true",
+                   help="assign with derivative preference (the diagnostic bond graph)")
+    add_format(p, ("table", "json"))
+    p.set_defaults(func=_check)
+
+    p = sub.add_parser("equations", help="derive the state equations")
+    p.add_argument("model")
+    add_format(p, ("table", "json", "latex"))
+    p.set_defaults(func=_equations)
+
+    p = sub.add_parser("simulate", help="simulate a model (or a batch of parameter sets)")
+    p.add_argument("model")
+    p.add_argument("--t-end", type=float, default=None, help="end time, s (default 1)")
+    p.add_argument("--out", default=None, help="results file (.parquet or .csv)")
+    p.add_argument("--plot", default=None, help="figure of the signals (.png or .svg)")
+    p.add_argument("--points", type=int, default=501, help="number of samples (default 501)")
+    p.add_argument("--method", default="auto",
+                   help="solver: auto, RK45, DOP853, Radau, BDF, LSODA (default auto)")
+    p.add_argument("--rtol", type=float, default=1e-6)
+    p.add_argument("--atol", type=float, default=1e-9)
+    p.add_argument("--batch", default=None,
+                   help="CSV of parameter sets, one per row (compiled batch engine)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a parameter (repeatable)")
+    add_format(p, ("table", "json", "csv"))
+    p.set_defaults(func=_simulate)
+
+    p = sub.add_parser("draw", help="draw the bond graph with its causal strokes")
+    p.add_argument("model")
+    p.add_argument("--out", required=True, help="figure file (.png or .svg)")
+    p.set_defaults(func=_draw)
+
+
+def _causal(path: str, derivative: bool = False) -> tuple[Any, Any]:
+    from bg_core.causality import assign_causality
+
+    bg = load_model_arg(path)
+    return bg, assign_causality(bg, "derivative" if derivative else "integral")
+
+
+def _check(args: argparse.Namespace) -> int:
+    from bg_core.equations import derive_state_equations
+
+    bg, ca = _causal(args.model, args.derivative)
+    states: list[str]
+    loops: list[dict[str, Any]]
+    if args.derivative:
+        states = [n for n, f in ca.storage.items() if f.value == "integral"]
+        loops = []
+    else:
+        eqs = derive_state_equations(bg, ca)
+        states = [x.name for x in eqs.states]
+        loops = [{"elements": list(lp.elements), "variables": list(lp.variables),
+                  "linear": lp.linear, "solved": lp.solved} for lp in eqs.algebraic_loops]
+    doc = {"elements": len(bg.elements), "bonds": len(bg.bonds), "states": states,
+           "derivative_causality": list(ca.derivative), "algebraic_loops": loops}
+    if args.format == "json":
+        emit(doc)
+        return 0
+    say(f"model {bg.name!r}: {doc['elements']} elements, {doc['bonds']} bonds, "
+        f"{len(bg.parameters)} parameters, {len(bg.sensors)} sensors/outputs")
+    say(f"causality: {'derivative' if args.derivative else 'integral'} preference, "
+        f"all bonds assigned")
+    say(f"states ({len(states)}): {', '.join(states) or 'none'}")
+    pref = "integral" if args.derivative else "derivative"
+    say(f"storage in {pref} causality: {', '.join(ca.derivative) or 'none'}")
+    if loops:
+        for lp in loops:
+            say(f"algebraic loop through {', '.join(lp['elements'])}: "
+                f"{'linear' if lp['linear'] else 'nonlinear'}, "
+                f"{'solved symbolically' if lp['solved'] else 'NOT solved'}")
+    else:
+        say("algebraic loops: none")
+    return 0
+
+
+def _equations(args: argparse.Namespace) -> int:
+    from bg_core.equations import derive_state_equations, to_latex
+    from bg_core.io import equations_to_json
+
+    bg, ca = _causal(args.model)
+    eqs = derive_state_equations(bg, ca)
+    if args.format == "json":
+        say(equations_to_json(eqs))
+    elif args.format == "latex":
+        say(to_latex(eqs))
+    else:
+        units = dict(zip((x.name for x in eqs.states), eqs.state_units, strict=True))
+        for i, x in enumerate(eqs.states):
+            u = f"  [{units[x.name]}]" if units[x.name] else ""
+            say(f"d({x.name})/dt = {eqs.rhs[i, 0]}{u}")
+        for i, y in enumerate(eqs.outputs):
+            say(f"{y} = {eqs.out[i, 0]}")
+        if eqs.derivative_storage:
+            say(f"# folded in (derivative causality): {', '.join(eqs.derivative_storage)}")
+    return 0
+
+
+def _parse_sets(items: list[str]) -> dict[str, float]:
+    out = {}
+    for it in items:
+        name, sep, val = it.partition("=")
+        if not sep or not name.strip():
+            raise DataError(f"--set {it!r}: expected NAME=VALUE")
+        try:
+            v = float(val)
+        except ValueError:
+            raise DataError(f"--set {it!r}: value {val!r} is not a number") from None
+        if not math.isfinite(v):
+            raise DataError(f"--set {it!r}: value must be finite")
+        out[name.strip()] = v
+    return out
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from bg_core.equations import derive_state_equations
+    from bg_core.simulate import simulate
+
+    t_end = 1.0 if args.t_end is None else args.t_end
+    if not math.isfinite(t_end) or t_end <= 0:
+        raise DataError(f"--t-end {args.t_end}: expected a positive number of seconds")
+    if args.points < 2:
+        raise DataError(f"--points {args.points}: expected at least 2")
+    out = check_out_path(args.out, (".parquet", ".csv")) if args.out else None
+    plot = check_out_path(args.plot, (".png", ".svg"), "--plot") if args.plot else None
+    bg, ca = _causal(args.model)
+    eqs = derive_state_equations(bg, ca)
+    if args.batch:
+        return _simulate_batch(args, eqs, t_end, out)
+    res = simulate(eqs, t_end, n_points=args.points, params=_parse_sets(args.set),
+                   method=args.method, rtol=args.rtol, atol=args.atol)
+    df = res.to_frame()
+    if out is not None:
+        _write_frame(df, out)
+    if plot is not None:
+        from bg_core.draw import plot_signals
+
+        plot_signals(res, plot)
+    summary = {"model": bg.name, "status": res.status, "message": res.message,
+               "samples": int(len(df)), "t_end": float(df["t"].iloc[-1]) if len(df) else None,
+               "final": {c: float(df[c].iloc[-1]) for c in df.columns if c != "t"} if len(df)
+               else {}, "out": str(out) if out else None, "plot": str(plot) if plot else None}
+    if args.format == "json":
+        emit(summary)
+    elif args.format == "csv" and out is None:
+        say(df.to_csv(index=False).rstrip())
+    else:
+        say(f"model {bg.name!r}: {res.message} (status {res.status}), {len(df)} samples, "
+            f"{res.nfev} right-hand-side calls, {res.wall_seconds:.3f} s")
+        rows = [{"signal": c, "unit": df.attrs["units"].get(c, ""), "final": float(df[c].iloc[-1]),
+                 "min": float(df[c].min()), "max": float(df[c].max())}
+                for c in df.columns if c != "t"] if len(df) else []
+        emit_table(rows, ["signal", "unit", "final", "min", "max"], "table")
+        if out:
+            say(f"results written to {out}")
+        if plot:
+            say(f"figure written to {plot}")
+    if not res.success:
+        raise SimulationError(f"{args.model}: simulation failed: {res.message}", res.status)
+    return 0
+
+
+def _write_frame(df: Any, out: Path) -> None:
+    import os
+
+    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+    try:
+        if out.suffix.lower() == ".parquet":
+            df.attrs = {k: (v if not isinstance(v, dict) else dict(v)) for k, v in df.attrs.items()}
+            df.to_parquet(tmp, index=False)
+        else:
+            df.to_csv(tmp, index=False)
+        os.replace(tmp, out)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _simulate_batch(args: argparse.Namespace, eqs: Any, t_end: float, out: Path | None) -> int:
+    try:
+        from bg_core.batch import simulate_batch_cli
+    except ImportError:
+        raise DataError("--batch: the compiled batch engine is not available in this "
+                        "installation") from None
+    return int(simulate_batch_cli(args, eqs, t_end, out))
+
+
+def _draw(args: argparse.Namespace) -> int:
+    from bg_core.draw import draw_bond_graph
+
+    out = check_out_path(args.out, (".png", ".svg"))
+    bg, ca = _causal(args.model)
+    draw_bond_graph(bg, ca, out)
+    say(f"bond graph of {bg.name!r} ({len(bg.elements)} elements, {len(bg.bonds)} bonds) "
+        f"written to {out}")
+    return 0
