@@ -24,17 +24,17 @@ A catalogue is a TOML file (see DESIGN.md, "The fault catalogue")::
 
 Fault kinds and what ``severity`` means (``t0`` is the onset time of the fault):
 
-=================  =========  ====================================================
-kind               target     value after onset
-=================  =========  ====================================================
+==================  =========  ===================================================
+kind                target     value after onset
+==================  =========  ===================================================
 ``multiplicative``  parameter  ``nominal * (1 + severity)``; severity > -1
-``additive``       parameter  ``nominal + severity`` (parameter units)
-``drift``          parameter  ``nominal * (1 + severity * (t - t0))``: an incipient
-                              fault, severity a relative rate per second
-``bias``           sensor     ``measured + severity`` (sensor units)
-``gain``           sensor     ``measured * (1 + severity)``; severity > -1
-``drift``          sensor     ``measured + severity * (t - t0)``: sensor units per s
-=================  =========  ====================================================
+``additive``        parameter  ``nominal + severity`` (parameter units)
+``drift``           parameter  ``nominal * (1 + severity * (t - t0))``: incipient,
+                               severity a relative rate per second
+``bias``            sensor     ``measured + severity`` (sensor units)
+``gain``            sensor     ``measured * (1 + severity)``; severity > -1
+``drift``           sensor     ``measured + severity * (t - t0)``: units per second
+==================  =========  ===================================================
 
 A sensor fault without ``component`` belongs to the health node ``sensor_<sensor>``.
 """
@@ -67,8 +67,16 @@ __all__ = [
 PARAMETER_FAULT_KINDS: tuple[str, ...] = ("multiplicative", "additive", "drift")
 SENSOR_FAULT_KINDS: tuple[str, ...] = ("bias", "drift", "gain")
 
-_FAULT_KEYS = ("component", "parameter", "sensor", "kind", "severity", "failure_rate",
-               "description", "source")
+_FAULT_KEYS = (
+    "component",
+    "parameter",
+    "sensor",
+    "kind",
+    "severity",
+    "failure_rate",
+    "description",
+    "source",
+)
 _CATALOGUE_KEYS = ("name", "description", "horizon_hours", "notes")
 _NOTE_KEYS = ("text", "source")
 _RATE_SCALE = 1e-6  # failure rates are per 1e6 operating hours
@@ -687,10 +695,11 @@ def validate_catalogue(
     >>> f = FaultMode("bearing_wear", "bearing", "additive", (0.1, 1.0), 4.0,
     ...               parameter="b")
     >>> validate_catalogue(FaultCatalogue((f,), source="faults.toml"), ["b", "J"], ["w"])
-    >>> validate_catalogue(FaultCatalogue((f,), source="faults.toml"), ["J"], ["w"])
-    Traceback (most recent call last):
-    ...
-    prognosis.exceptions.CatalogueError: faults.toml: [faults.bearing_wear] key 'parameter': the model has no parameter 'b'
+    >>> try:
+    ...     validate_catalogue(FaultCatalogue((f,), source="faults.toml"), ["J"], ["w"])
+    ... except CatalogueError as err:
+    ...     print(err)
+    faults.toml: [faults.bearing_wear] key 'parameter': the model has no parameter 'b'
     """
     known = {"parameter": set(parameters), "sensor": set(sensors)}
     for f in catalogue.faults:
