@@ -229,12 +229,14 @@ class _Scap:
         els = bg.elements
         arbitrary: list[str] = []
         self.step = "sources"
+        # Fixed causalities first, all of them, so that two sources fighting over one
+        # junction are reported by that junction's rule, naming both bonds.
         for name, el in els.items():
             if el.kind in _EFFORT_SOURCES or el.kind in _FLOW_SOURCES:
                 (b,) = self.of[name]
                 want = name if el.kind in _EFFORT_SOURCES else b.other(name)
                 self.set(b, want, f"{el.kind.value} {name!r}")
-                self.propagate()
+        self.propagate()
         self.step = "storage"
         pref_form = (StorageForm.INTEGRAL if self.pref is Preference.INTEGRAL
                      else StorageForm.DERIVATIVE)
