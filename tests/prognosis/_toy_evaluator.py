@@ -1,7 +1,8 @@
 """A toy, deterministic stand-in for the simulator, for the campaign tests.
 
-Module-level so worker processes (spawned locally or by Dask) can import it by name:
-pytest puts ``tests/prognosis`` on ``sys.path`` and child processes inherit it.
+Module-level so worker processes (spawned locally or by Dask) can import it by name
+(``tests.prognosis._toy_evaluator``): pytest puts the repository root on ``sys.path``
+and spawned children inherit the parent's ``sys.path``.
 """
 
 from __future__ import annotations
