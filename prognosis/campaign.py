@@ -1261,13 +1261,20 @@ class _DaskBackend:
             )
         self.slots = 2 * max(1, len(self.client.scheduler_info().get("workers", {})))
 
+        # distributed.wait() needs a default client; as_completed takes the client's loop.
+        self.finished = distributed.as_completed(loop=self.client.loop)
+
     def submit(self, fn: Callable[..., Any], *args: Any) -> Any:
-        return self.client.submit(fn, *args, pure=False, key=f"campaign-chunk-{uuid.uuid4().hex}")
+        future = self.client.submit(fn, *args, pure=False, key=f"campaign-chunk-{uuid.uuid4().hex}")
+        self.finished.add(future)
+        return future
 
     def wait(self, futures: Sequence[Any], *, every: bool = False) -> set[Any]:
-        when = "ALL_COMPLETED" if every else "FIRST_COMPLETED"
-        done, _ = self.distributed.wait(list(futures), return_when=when)
-        return set(done)
+        done = {next(self.finished)}
+        done.update(self.finished.next_batch(block=False))
+        while every and not self.finished.is_empty():
+            done.add(next(self.finished))
+        return done
 
     def result(self, future: Any) -> pd.DataFrame | str:
         try:
