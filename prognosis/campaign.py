@@ -38,6 +38,7 @@ existing ones.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import functools
 import hashlib
 import itertools
 import json
@@ -155,6 +156,52 @@ class _FrozenMapping(Mapping[str, Any]):
 
     def __reduce__(self) -> tuple[type, tuple[dict[str, Any]]]:
         return (type(self), (self._data,))
+
+
+@functools.lru_cache(maxsize=16)
+def _positions(names: tuple[str, ...]) -> dict[str, int]:
+    return {n: i for i, n in enumerate(names)}
+
+
+class _ParameterDraws(Mapping[str, float]):
+    """Monte Carlo parameter values: a name tuple shared by every scenario and a read-only
+    float array per scenario (a dict of floats per scenario is ten times larger)."""
+
+    __slots__ = ("_names", "_values")
+
+    def __init__(self, names: tuple[str, ...], values: np.ndarray) -> None:
+        self._names = names
+        self._values = np.array(values, dtype=np.float64)
+        self._values.flags.writeable = False
+        if self._values.shape != (len(names),):
+            raise CampaignError(
+                f"parameter draws: {len(names)} names but values of shape {self._values.shape}"
+            )
+
+    def __getitem__(self, key: str) -> float:
+        return float(self._values[_positions(self._names)[key]])
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+    def __hash__(self) -> int:  # consistent with _FrozenMapping: equal mappings, equal hashes
+        return hash(frozenset(self.items()))
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, _ParameterDraws) and other._names == self._names:
+            return bool(np.array_equal(self._values, other._values))
+        if isinstance(other, Mapping):
+            return dict(self.items()) == dict(other.items())
+        return NotImplemented
+
+    def __repr__(self) -> str:
+        return repr(dict(self.items()))
+
+    def __reduce__(self) -> tuple[type, tuple[tuple[str, ...], np.ndarray]]:
+        return (type(self), (self._names, self._values))
 
 
 def _freeze(obj: Any) -> Any:
@@ -349,7 +396,7 @@ class FaultScenario:
 
     def __post_init__(self) -> None:
         # Keep the value object hashable whatever mapping the caller passed.
-        if not isinstance(self.overrides, _FrozenMapping):
+        if not isinstance(self.overrides, _FrozenMapping | _ParameterDraws):
             object.__setattr__(self, "overrides", _FrozenMapping(self.overrides))
         if not isinstance(self.sensor_noise, _FrozenMapping):
             object.__setattr__(self, "sensor_noise", _FrozenMapping(self.sensor_noise))
@@ -682,19 +729,14 @@ def build_campaign(
 
 
 def _scenario_streams(
-    seed: int, index: int, drawn: Sequence[str], params: Mapping[str, Any]
-) -> tuple[dict[str, float], int]:
+    seed: int, index: int, nominal: np.ndarray, tolerance: np.ndarray
+) -> tuple[np.ndarray, int]:
+    """Draws ``nominal * (1 + U(-1, 1) * tol)`` from stream (index, 0); seed from (index, 1)."""
     draws_ss = np.random.SeedSequence(seed, spawn_key=(index, 0))
     sim_ss = np.random.SeedSequence(seed, spawn_key=(index, 1))
-    overrides: dict[str, float] = {}
-    if drawn:
-        tols = np.array([params[n]["tolerance"] for n in drawn])
-        u = np.random.default_rng(draws_ss).uniform(-1.0, 1.0, size=len(drawn)) * tols
-        overrides = {
-            n: float(params[n]["value"] * (1.0 + du)) for n, du in zip(drawn, u, strict=True)
-        }
+    u = np.random.default_rng(draws_ss).uniform(-1.0, 1.0, size=len(nominal))
     sim_seed = int(sim_ss.generate_state(1, np.uint64)[0] >> np.uint64(1))
-    return overrides, sim_seed
+    return nominal * (1.0 + u * tolerance), sim_seed
 
 
 def campaign_from_spec(spec: Mapping[str, Any]) -> Campaign:
@@ -747,7 +789,9 @@ def campaign_from_spec(spec: Mapping[str, Any]) -> Campaign:
         include_nominal = bool(spec["include_nominal"])
     except (KeyError, TypeError, ValueError) as err:
         raise CampaignError(f"campaign spec: malformed or missing entry ({err!r})") from err
-    drawn = [n for n in sorted(params) if params[n]["tolerance"]]
+    drawn = tuple(n for n in sorted(params) if params[n]["tolerance"])
+    nominal = np.array([float(params[n]["value"]) for n in drawn], dtype=np.float64)
+    tolerance = np.array([float(params[n]["tolerance"]) for n in drawn], dtype=np.float64)
 
     def injections(names: Sequence[str], level: int, t0: float) -> tuple[FaultInjection, ...]:
         out = []
@@ -779,12 +823,12 @@ def campaign_from_spec(spec: Mapping[str, Any]) -> Campaign:
     for faults, op in cells:
         for k in range(n_mc):
             i = len(scenarios)
-            overrides, sim_seed = _scenario_streams(seed, i, drawn, params)
+            values, sim_seed = _scenario_streams(seed, i, nominal, tolerance)
             scenarios.append(
                 FaultScenario(
                     id=i,
                     faults=faults,
-                    overrides=_FrozenMapping(overrides),
+                    overrides=_ParameterDraws(drawn, values),
                     sensor_noise=noise,
                     operating_point=op,
                     monte_carlo=k,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import signal
 import socket
 import subprocess
@@ -242,6 +243,19 @@ def test_scenario_is_a_hashable_value():
     assert a == b and hash(a) == hash(b)
     with pytest.raises(TypeError):
         a.overrides["p"] = 2.0  # type: ignore[index]
+
+
+def test_campaign_scenarios_pickle_and_compare_by_value(campaign):
+    s = campaign.scenarios[9]
+    back = pickle.loads(pickle.dumps(s))
+    assert back == s and hash(back) == hash(s)
+    as_dict = FaultScenario(
+        s.id, s.faults, dict(s.overrides), s.sensor_noise, s.operating_point, s.monte_carlo, s.seed
+    )
+    assert as_dict == s and hash(as_dict) == hash(s)
+    assert isinstance(s.overrides["motor.Rs"], float)
+    with pytest.raises(TypeError):
+        s.overrides["motor.Rs"] = 2.0  # type: ignore[index]
 
 
 @pytest.mark.parametrize(
