@@ -1,0 +1,599 @@
+"""Analytical redundancy relations (ARRs) from the diagnostic bond graph.
+
+Each residual sink of the :class:`~bg_core.dbg.DiagnosticBondGraph` gives one ARR: its
+relation, with every unknown variable replaced by the expression obtained by covering its
+causal path backwards (the assignments of the diagnostic causality) until only known
+signals remain: measurements, known inputs, parameters, and the initial values of storage
+kept in integral causality.  Derivatives and integrals of measured signals are explicit
+operators, :class:`~bg_core.dbg.D` and :class:`~bg_core.dbg.Int`, with the parameters
+moved outside them, so ``La*D(i_a)`` reads as ``L_a di_a/dt``.
+
+The *base* set has one ARR per residual sink: as many as the structural redundancy when
+every unknown of the over-determined part can be eliminated.  The *extended* set has one
+residual per minimal structurally over-determined (MSO) set, in mixed causality (integrals
+allowed) or in derivative causality only; it isolates at least as well as the base set.
+
+References
+----------
+.. [1] B. Ould Bouamama, A. K. Samantaray, M. Staroswiecki, G. Dauphin-Tanguy, ICBGM'03,
+   2003 (ARRs by covering causal paths).
+.. [2] A. K. Samantaray, K. Medjaher, B. Ould Bouamama, M. Staroswiecki, G. Dauphin-Tanguy,
+   *Simulation Modelling Practice and Theory* 14 (2006) 237-262.
+.. [3] E. Frisk, A. Bregon, J. Aslund, M. Krysander, B. Pulido, G. Biswas, "Diagnosability
+   analysis considering causal interpretations for differential constraints", *IEEE Trans.
+   SMC-A* 42(5) (2012) 1216-1229 (derivative, integral and mixed causality).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, overload
+
+import sympy
+
+from bg_core.dbg import (
+    D,
+    DiagnosticBondGraph,
+    Int,
+    T,
+    _fault_order,
+    _Model,
+    _msos,
+    _rank,
+    _Ranking,
+    diagnostic_bond_graph,
+    initial_symbol,
+)
+from bg_core.elements import Sensor
+from bg_core.exceptions import StructuralError
+from bg_core.graph import BondGraph
+
+__all__ = [
+    "D",
+    "Int",
+    "ARR",
+    "ARRSet",
+    "derive_arrs",
+    "extended_arrs",
+    "arr_latex",
+    "linear_operator",
+]
+
+
+@dataclass(frozen=True, slots=True)
+class ARR:
+    """One analytical redundancy relation, ``expr = 0`` on fault-free data.
+
+    Parameters
+    ----------
+    name : str
+        ``ARR_<owner>`` for the base set (the junction or element of the residual sink),
+        ``MSO<k>_<owner>`` for the extended set.
+    expr : sympy.Expr
+        The relation in known signals, with :class:`D` and :class:`Int` operators.
+    source : str
+        The junction, element or sensor whose relation is the residual sink.
+    relation : str
+        Identifier of that relation (``j_a:balance``).
+    sensors, inputs, parameters : tuple of str
+        Measured signals, known inputs and parameters in ``expr``.
+    faults : tuple of str
+        Structural signature: the fault candidates (parameters, inputs, sensors) of every
+        relation used to derive it.
+    support : tuple of str
+        The relations used (the residual sink and every relation on its causal paths).
+    elements : tuple of str
+        Junctions, elements and sensors those relations belong to.
+    initial : tuple of str
+        Initial values of integrated storage states that ``expr`` needs.
+    causality : str
+        ``algebraic``, ``derivative``, ``integral`` or ``mixed`` (both operators).
+    unknowns : tuple of str
+        For an incomplete relation, the variables that could not be eliminated.
+    """
+
+    name: str
+    expr: sympy.Expr
+    source: str
+    relation: str
+    sensors: tuple[str, ...]
+    inputs: tuple[str, ...]
+    parameters: tuple[str, ...]
+    faults: tuple[str, ...]
+    support: tuple[str, ...]
+    elements: tuple[str, ...]
+    initial: tuple[str, ...]
+    causality: str
+    unknowns: tuple[str, ...] = ()
+
+    def text(self) -> str:
+        """The relation as text, ``<expr>``; the ARR is ``text = 0``.
+
+        Returns
+        -------
+        str
+            ``str(expr)`` with ``D(x)`` for dx/dt and ``Int(x)`` for the integral.
+        """
+        return str(self.expr)
+
+    def latex(self) -> str:
+        """The relation in LaTeX, ``<expr> = 0``.
+
+        Returns
+        -------
+        str
+            LaTeX source.
+        """
+        return arr_latex(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description.
+
+        Returns
+        -------
+        dict
+            ``name``, ``expression``, ``sensors``, ``parameters`` and the other fields.
+        """
+        return {
+            "name": self.name, "expression": self.text(), "sensors": list(self.sensors),
+            "parameters": list(self.parameters), "inputs": list(self.inputs),
+            "source": self.source, "relation": self.relation, "faults": list(self.faults),
+            "causality": self.causality, "initial": list(self.initial),
+            "latex": self.latex(), "unknowns": list(self.unknowns),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class ARRSet(Sequence[ARR]):
+    """A set of ARRs derived from one diagnostic bond graph (a read-only sequence).
+
+    Parameters
+    ----------
+    model : str
+        Model name.
+    arrs : tuple of ARR
+        The complete ARRs, in model order of their residual sinks.
+    kind : str
+        ``"base"`` or ``"extended"``.
+    causality : str
+        ``"derivative"`` (integrals only where needed), ``"algebraic"`` (no integral) or
+        ``"mixed"`` (extended sets with integrals allowed).
+    structural_redundancy : int
+        The structural redundancy of the model with these sensors.
+    incomplete : tuple of ARR
+        Candidate relations whose unknowns could not all be eliminated (their
+        ``unknowns`` say which); they are not residuals.
+    unresolved : tuple of str
+        Variables of the model that no propagation computes.
+    skipped : int
+        Extended sets only: MSO sets for which no residual was realised in this
+        causality.
+    dbg : DiagnosticBondGraph
+        The diagnostic bond graph they come from.
+    """
+
+    model: str
+    arrs: tuple[ARR, ...]
+    kind: str
+    causality: str
+    structural_redundancy: int
+    incomplete: tuple[ARR, ...]
+    unresolved: tuple[str, ...]
+    skipped: int
+    dbg: DiagnosticBondGraph
+
+    def __len__(self) -> int:  # noqa: D105
+        return len(self.arrs)
+
+    @overload
+    def __getitem__(self, key: int | str) -> ARR: ...
+
+    @overload
+    def __getitem__(self, key: slice) -> tuple[ARR, ...]: ...
+
+    def __getitem__(self, key: int | str | slice) -> ARR | tuple[ARR, ...]:
+        """An ARR by position or by name.
+
+        Parameters
+        ----------
+        key : int, str or slice
+            Position, slice, or ARR name.
+
+        Returns
+        -------
+        ARR or tuple of ARR
+            The ARR(s).
+        """
+        if isinstance(key, str):
+            for a in self.arrs:
+                if a.name == key:
+                    return a
+            raise KeyError(f"no ARR {key!r} in {self.model!r} (ARRs: "
+                           f"{', '.join(a.name for a in self.arrs) or 'none'})")
+        return self.arrs[key]
+
+    def __iter__(self) -> Iterator[ARR]:  # noqa: D105
+        return iter(self.arrs)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The ARR names, in order."""
+        return tuple(a.name for a in self.arrs)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON document of ``prognosis arr --format json``.
+
+        Returns
+        -------
+        dict
+            ``{"arrs": [...], "structural_redundancy": n, "incomplete": [...], ...}``.
+        """
+        return {
+            "model": self.model, "kind": self.kind, "causality": self.causality,
+            "arrs": [a.to_dict() for a in self.arrs],
+            "structural_redundancy": self.structural_redundancy,
+            "incomplete": [a.to_dict() for a in self.incomplete],
+            "unresolved": list(self.unresolved),
+        }
+
+    def to_frame(self) -> Any:
+        """The ARRs as a pandas DataFrame, one row per ARR.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``name``, ``expression``, ``source``, ``sensors``, ``parameters``,
+            ``inputs``, ``faults``, ``causality``.
+        """
+        import pandas as pd
+
+        rows = [{"name": a.name, "expression": a.text(), "source": a.source,
+                 "sensors": ", ".join(a.sensors), "parameters": ", ".join(a.parameters),
+                 "inputs": ", ".join(a.inputs), "faults": ", ".join(a.faults),
+                 "causality": a.causality} for a in (*self.arrs, *self.incomplete)]
+        df = pd.DataFrame(rows, columns=["name", "expression", "source", "sensors",
+                                         "parameters", "inputs", "faults", "causality"])
+        df.attrs["model"] = self.model
+        df.attrs["structural_redundancy"] = self.structural_redundancy
+        return df
+
+
+# ----------------------------------------------------------------------------------
+# Linear operators
+# ----------------------------------------------------------------------------------
+
+
+def _split_constant(term: sympy.Expr, consts: frozenset[sympy.Symbol]
+                    ) -> tuple[sympy.Expr, sympy.Expr]:
+    coeff, rest = [], []
+    for f in sympy.Mul.make_args(term):
+        if not f.has(D, Int) and f.free_symbols <= consts:
+            coeff.append(f)
+        else:
+            rest.append(f)
+    return sympy.Mul(*coeff), sympy.Mul(*rest)
+
+
+def linear_operator(op: type[sympy.Function], arg: sympy.Expr,
+                    constants: frozenset[sympy.Symbol]) -> sympy.Expr:
+    """Apply ``D`` or ``Int`` to an expression, using linearity.
+
+    Constant factors (free of signals: parameters and initial values) are moved out,
+    sums are split, ``D(constant) = 0``, ``Int(constant) = constant*t`` and
+    ``D(Int(x)) = x``.
+
+    Parameters
+    ----------
+    op : type
+        :class:`D` or :class:`Int`.
+    arg : sympy.Expr
+        The argument.
+    constants : frozenset of sympy.Symbol
+        Symbols that do not vary with time.
+
+    Returns
+    -------
+    sympy.Expr
+        The result.
+
+    Examples
+    --------
+    >>> a, x, y = sympy.symbols("a x y")
+    >>> linear_operator(D, a*x + 3*y + a, frozenset({a}))
+    a*D(x) + 3*D(y)
+    """
+    out: list[sympy.Expr] = []
+    for term in sympy.Add.make_args(arg):
+        coeff, rest = _split_constant(term, constants)
+        if rest == 1:
+            if op is Int:
+                out.append(coeff * T)
+            continue
+        if isinstance(rest, sympy.Add):
+            out.append(coeff * linear_operator(op, rest, constants))
+        elif op is D and isinstance(rest, Int):
+            out.append(coeff * rest.args[0])
+        else:
+            out.append(coeff * op(rest))
+    return sympy.Add(*out)
+
+
+def _relin(expr: sympy.Expr, consts: frozenset[sympy.Symbol]) -> sympy.Expr:
+    if not expr.has(D, Int):
+        return expr
+    if isinstance(expr, D | Int):
+        return linear_operator(type(expr), _relin(expr.args[0], consts), consts)
+    return expr.func(*[_relin(a, consts) for a in expr.args])
+
+
+def _tidy(expr: sympy.Expr, consts: frozenset[sympy.Symbol], expand: bool) -> sympy.Expr:
+    expr = _relin(expr, consts)
+    if expand and sympy.count_ops(expr) <= 400:
+        expr = _relin(sympy.expand(expr), consts)
+    return expr
+
+
+# ----------------------------------------------------------------------------------
+# Derivation
+# ----------------------------------------------------------------------------------
+
+
+def _resolve(m: _Model, ranking: _Ranking, consts: frozenset[sympy.Symbol], expand: bool
+             ) -> dict[str, sympy.Expr]:
+    resolved: dict[str, sympy.Expr] = {}
+    for a in ranking.assignments:
+        sub = {m.symbols[u]: resolved[u] for u in a.uses if u in resolved}
+        expr = a.expr.xreplace(sub) if sub else a.expr
+        resolved[a.variable] = _relin(expr, consts)
+    _ = expand
+    return resolved
+
+
+def _support(m: _Model, ranking: _Ranking, ri: int) -> tuple[set[int], set[str]]:
+    by_var = {a.variable: a for a in ranking.assignments}
+    loop_of: dict[str, tuple[str, ...]] = {}
+    for lp in ranking.loops:
+        for v in lp:
+            loop_of[v] = lp
+    seen_r = {ri}
+    seen_v: set[str] = set()
+    stack = [u for u in m.relations[ri].unknowns]
+    while stack:
+        v = stack.pop()
+        if v in seen_v or v not in by_var:
+            continue
+        seen_v.add(v)
+        group = loop_of.get(v, (v,))
+        for w in group:
+            a = by_var[w]
+            rj = m.index[a.relation]
+            if rj not in seen_r:
+                seen_r.add(rj)
+                stack.extend(m.relations[rj].unknowns)
+            seen_v.add(w)
+    return seen_r, seen_v
+
+
+def _make_arr(dbg: DiagnosticBondGraph, m: _Model, ranking: _Ranking, ri: int, name: str,
+              resolved: Mapping[str, sympy.Expr], consts: frozenset[sympy.Symbol],
+              expand: bool) -> ARR:
+    rel = m.relations[ri]
+    sub = {m.symbols[u]: resolved[u] for u in rel.unknowns if u in resolved}
+    expr = _tidy(rel.expr.xreplace(sub), consts, expand)
+    support, _ = _support(m, ranking, ri)
+    free = {s.name for s in expr.free_symbols}
+    sensor_names = [s.name for s in m.sensors]
+    order = _fault_order(dbg)
+    faults = {f for rj in support for f in m.relations[rj].faults}
+    elements: list[str] = []
+    for rj in sorted(support):
+        o = m.relations[rj].owner
+        if o not in elements:
+            elements.append(o)
+    has_d, has_i = expr.has(D), expr.has(Int)
+    causality = ("mixed" if has_d and has_i else "derivative" if has_d
+                 else "integral" if has_i else "algebraic")
+    unknowns = tuple(v for v in m.variables if v in free)
+    return ARR(
+        name=name, expr=expr, source=rel.owner, relation=rel.id,
+        sensors=tuple(s for s in sensor_names if s in free),
+        inputs=tuple(u for u in m.known_inputs if u in free),
+        parameters=tuple(p for p in m.param_order if p in free),
+        faults=tuple(f for f in order if f in faults),
+        support=tuple(m.relations[rj].id for rj in sorted(support)),
+        elements=tuple(elements),
+        initial=tuple(sorted(n for n in free if n.endswith("(0)"))),
+        causality=causality, unknowns=unknowns,
+    )
+
+
+def _constants(m: _Model) -> frozenset[sympy.Symbol]:
+    consts = {sympy.Symbol(p) for p in m.param_order}
+    consts |= {initial_symbol(v) for v in m.variables if m.var_kind.get(v) == "state"}
+    return frozenset(consts)
+
+
+def derive_arrs(
+    model: BondGraph | DiagnosticBondGraph,
+    *,
+    sensors: Sequence[str | Sensor] | None = None,
+    unknown_inputs: Sequence[str] = (),
+    causality: str = "derivative",
+    expand: bool = True,
+) -> ARRSet:
+    """Derive the ARRs of a model with its sensors (the base set).
+
+    Parameters
+    ----------
+    model : BondGraph or DiagnosticBondGraph
+        The model, or its diagnostic bond graph (then ``sensors``, ``unknown_inputs`` and
+        ``causality`` must be left at their defaults).
+    sensors : sequence of str or Sensor, optional
+        Sensors to dualise (default: the model's diagnostic sensors).
+    unknown_inputs : sequence of str
+        Inputs unknown to the diagnoser.
+    causality : str
+        ``"derivative"`` (default; integral causality only where the structure needs it)
+        or ``"algebraic"`` (never integrate).
+    expand : bool
+        Expand each ARR (when small) into a sum of terms.
+
+    Returns
+    -------
+    ARRSet
+        The ARRs, one per residual sink, in model order; incomplete candidates and
+        unresolved variables are reported alongside.
+
+    Raises
+    ------
+    ElementError, StructuralError
+        As :func:`~bg_core.dbg.diagnostic_bond_graph`.
+
+    References
+    ----------
+    .. [1] Ould Bouamama et al., ICBGM'03 (2003); Samantaray et al., SIMPAT 14 (2006).
+
+    Examples
+    --------
+    >>> from bg_core.examples import load_example
+    >>> arrs = derive_arrs(load_example("dc_motor"))
+    >>> [(a.name, a.text()) for a in arrs]  # doctest: +NORMALIZE_WHITESPACE
+    [('ARR_j_a', '-La*D(i_a) - Psi*w - Ra*i_a + U'),
+     ('ARR_j_m', '-J*D(w) + Psi*i_a - TL - b*w')]
+    """
+    if isinstance(model, DiagnosticBondGraph):
+        if sensors is not None or unknown_inputs or causality != "derivative":
+            raise StructuralError(
+                "derive_arrs: sensors, unknown_inputs and causality are fixed by the "
+                "diagnostic bond graph; pass the bond graph instead to change them")
+        dbg = model
+    else:
+        dbg = diagnostic_bond_graph(model, sensors=sensors, unknown_inputs=unknown_inputs,
+                                    causality=causality)
+    m = dbg._model
+    ranking = _rank(m, integral=dbg.causality == "derivative")
+    consts = _constants(m)
+    resolved = _resolve(m, ranking, consts, expand)
+    arrs = tuple(_make_arr(dbg, m, ranking, m.index[rid], name, resolved, consts, expand)
+                 for name, rid in dbg.residuals.items())
+    incomplete = tuple(
+        _make_arr(dbg, m, ranking, m.index[rid], f"incomplete_{m.relations[m.index[rid]].owner}",
+                  resolved, consts, expand) for rid in dbg.incomplete)
+    return ARRSet(dbg.name, arrs, "base", dbg.causality, dbg.structural_redundancy,
+                  incomplete, dbg.unresolved, 0, dbg)
+
+
+def extended_arrs(
+    model: BondGraph | DiagnosticBondGraph,
+    *,
+    sensors: Sequence[str | Sensor] | None = None,
+    unknown_inputs: Sequence[str] = (),
+    causality: str = "mixed",
+    max_sets: int = 2000,
+    expand: bool = True,
+) -> ARRSet:
+    """The extended residual set: one residual per MSO set.
+
+    Every minimal structurally over-determined relation set gives one residual, derived
+    by the same propagation restricted to the set.  In ``"mixed"`` causality integrals of
+    measured signals are allowed wherever needed; in ``"derivative"`` causality an MSO
+    set whose residual would need an integral is skipped (counted in ``skipped``).
+
+    Parameters
+    ----------
+    model : BondGraph or DiagnosticBondGraph
+        The model or its diagnostic bond graph.
+    sensors : sequence of str or Sensor, optional
+        Sensors (default: the model's diagnostic sensors).
+    unknown_inputs : sequence of str
+        Inputs unknown to the diagnoser.
+    causality : str
+        ``"mixed"`` (default) or ``"derivative"``.
+    max_sets : int
+        Largest number of MSO sets to enumerate.
+    expand : bool
+        Expand small residuals into sums of terms.
+
+    Returns
+    -------
+    ARRSet
+        ``kind="extended"``, residuals named ``MSO<k>_<owner>``.
+
+    Raises
+    ------
+    StructuralError
+        If there are more than ``max_sets`` MSO sets, or on a bad ``causality``.
+
+    References
+    ----------
+    .. [1] Krysander, Aslund, Nyberg, *IEEE Trans. SMC-A* 38(1) (2008) 197-206.
+    .. [2] Frisk et al., *IEEE Trans. SMC-A* 42(5) (2012) 1216-1229.
+
+    Examples
+    --------
+    >>> from bg_core.examples import load_example
+    >>> ext = extended_arrs(load_example("dc_motor"))
+    >>> len(ext), ext.skipped
+    (4, 0)
+    """
+    if causality not in ("mixed", "derivative"):
+        raise StructuralError(f"causality must be 'mixed' or 'derivative', found {causality!r}")
+    if isinstance(model, DiagnosticBondGraph):
+        dbg = model
+        if sensors is not None or unknown_inputs:
+            raise StructuralError("extended_arrs: sensors and unknown_inputs are fixed by the "
+                                  "diagnostic bond graph; pass the bond graph to change them")
+    else:
+        dbg = diagnostic_bond_graph(model, sensors=sensors, unknown_inputs=unknown_inputs)
+    m = dbg._model
+    consts = _constants(m)
+    sets = sorted(_msos(m, max_sets), key=lambda s: sorted(s))
+    out: list[ARR] = []
+    skipped = 0
+    for k, s in enumerate(sets, start=1):
+        ranking = _rank(m, subset=s, integral=causality == "mixed")
+        if len(ranking.residuals) != 1 or any(u not in ranking.known
+                                              for ri in s for u in m.relations[ri].unknowns):
+            skipped += 1
+            continue
+        resolved = _resolve(m, ranking, consts, expand)
+        ri = ranking.residuals[0]
+        name = f"MSO{k}_{m.relations[ri].owner}"
+        out.append(_make_arr(dbg, m, ranking, ri, name, resolved, consts, expand))
+    return ARRSet(dbg.name, tuple(out), "extended", causality, dbg.structural_redundancy,
+                  (), dbg.unresolved, skipped, dbg)
+
+
+def _tex_name(name: str) -> str:
+    prefix, _, local = name.rpartition(".")
+    tail = ""
+    if local.endswith("(0)"):
+        local, tail = local[:-3], "(0)"
+    if "_" in local:
+        head, _, sub = local.partition("_")
+        local = f"{head}_{{{sub.replace('_', ',')}}}"
+    return (f"\\mathrm{{{prefix}}}.{local}" if prefix else local) + tail
+
+
+def arr_latex(arr: ARR) -> str:
+    """An ARR in LaTeX, ``<expr> = 0``.
+
+    Parameters
+    ----------
+    arr : ARR
+        The ARR.
+
+    Returns
+    -------
+    str
+        LaTeX source; ``D(x)`` prints as dx/dt and ``Int(x)`` as an integral from 0 to t.
+
+    Examples
+    --------
+    >>> from bg_core.examples import load_example
+    >>> arr_latex(derive_arrs(load_example("dc_motor"))[1])
+    '- J \\\\frac{d w}{dt} + \\\\Psi i_{a} - TL - b w = 0'
+    """
+    names = {s: sympy.Symbol(_tex_name(s.name)) for s in arr.expr.free_symbols}
+    return f"{sympy.latex(arr.expr.xreplace(names))} = 0"

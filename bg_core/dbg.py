@@ -1,0 +1,1391 @@
+"""The diagnostic bond graph: dualised detectors, diagnostic causality, residual sinks.
+
+A bond graph with sensors is turned into a set of *relations* (one per constitutive law,
+junction balance, source and sensor) over unknown bond variables and the energy
+variables of the storage elements.  Efforts on a 0-junction and flows on a 1-junction are
+one variable (``e[j]``, ``f[j]``); the others are named by bond (``e[b3]``, ``f[b3]``).
+Each storage element has its constitutive relation (``p = I f``, ``q = C e``) and its
+differential relation (``D(p) = e``, ``D(q) = f``), as in the structural models of the
+Fault Diagnosis Toolbox.
+
+*Diagnostic causality* is then assigned by propagating what is known, as SCAP propagates
+strokes from the sources: the detectors, dualised into signal sources (a De into an SSe that
+imposes the measured effort, a Df into an SSf that imposes the measured flow), and the known
+sources come first; constitutive laws follow, storage elements in **derivative** causality
+where their co-energy variable is known (``e = D(p)`` once ``p = I f`` is known); junction
+balances compute the one variable they still lack; a storage element whose input is known but
+whose output is not derivable otherwise is kept in **integral** causality (``p = p(0) +
+Int(e)``); algebraic loops are solved jointly where they are linear (or small and uniquely
+solvable).  A relation whose every variable is already known when it is reached is not used
+to compute anything: it is a *residual sink* and gives an analytical redundancy relation,
+named after the junction or element it belongs to.  A bond whose effort and flow are both
+imposed from the same side is *bicausal*.  Variables that cannot be computed (the
+under-determined part, or dynamics that would need an observer) are reported, never dropped.
+
+References
+----------
+.. [1] A. K. Samantaray, K. Medjaher, B. Ould Bouamama, M. Staroswiecki, G. Dauphin-Tanguy,
+   "Diagnostic bond graphs for online fault detection and isolation", *Simulation
+   Modelling Practice and Theory* 14 (2006) 237-262.
+.. [2] B. Ould Bouamama, A. K. Samantaray, M. Staroswiecki, G. Dauphin-Tanguy,
+   "Derivation of constraint relations from bond graph models for fault detection and
+   isolation", ICBGM'03, Simulation Series 35(2), 2003.
+.. [3] A. K. Samantaray, B. Ould Bouamama, *Model-based Process Supervision: A Bond Graph
+   Approach*, Springer 2008, ch. 5.
+.. [4] M. Krysander, J. Aslund, M. Nyberg, "An efficient algorithm for finding minimal
+   overconstrained subsystems for model-based diagnosis", *IEEE Trans. SMC-A* 38(1)
+   (2008) 197-206 (structural redundancy, MSO sets).
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import networkx as nx
+import sympy
+
+from bg_core.elements import LAW_SYMBOLS, Element, Sensor, state_name
+from bg_core.exceptions import ElementError, StructuralError
+from bg_core.graph import Bond, BondGraph
+from bg_core.types import FIELD_KINDS, JUNCTION_KINDS, ElementKind
+
+__all__ = [
+    "D",
+    "Int",
+    "T",
+    "Relation",
+    "Assignment",
+    "DiagnosticBondGraph",
+    "diagnostic_bond_graph",
+    "causal_paths",
+    "structural_redundancy",
+    "overdetermined_part",
+    "minimal_overdetermined_sets",
+    "initial_symbol",
+]
+
+#: The time symbol (the same symbol as :data:`bg_core.equations.T`).
+T = sympy.Symbol("t")
+
+
+class D(sympy.Function):
+    """Time derivative of a signal, ``D(x) = dx/dt``.
+
+    A linear operator on measured signals: parameters are moved outside it when ARRs are
+    built, and ``D(constant) = 0``.  On data it is evaluated by a smoothing differentiator
+    (Savitzky-Golay), see :mod:`bg_core.residuals`.
+
+    Examples
+    --------
+    >>> x = sympy.Symbol("x")
+    >>> D(x), D(sympy.Integer(3))
+    (D(x), 0)
+    """
+
+    nargs = 1
+
+    @classmethod
+    def eval(cls, arg: sympy.Expr) -> sympy.Expr | None:  # noqa: D102
+        if arg.is_number:
+            return sympy.Integer(0)
+        if isinstance(arg, Int):
+            return arg.args[0]  # type: ignore[no-any-return]
+        return None
+
+    def _latex(self, printer: Any) -> str:
+        inner = printer._print(self.args[0])
+        if isinstance(self.args[0], sympy.Symbol):
+            return rf"\frac{{d {inner}}}{{dt}}"
+        return rf"\frac{{d}}{{dt}}\left({inner}\right)"
+
+
+class Int(sympy.Function):
+    """Time integral of a signal from the start of the record, ``Int(x) = int_0^t x dtau``.
+
+    The initial value of the integrated storage state is a separate symbol
+    (see :func:`initial_symbol`), so ``p = p(0) + Int(e)``.
+
+    Examples
+    --------
+    >>> Int(sympy.Symbol("w"))
+    Int(w)
+    """
+
+    nargs = 1
+
+    @classmethod
+    def eval(cls, arg: sympy.Expr) -> sympy.Expr | None:  # noqa: D102
+        if arg == 0:
+            return sympy.Integer(0)
+        return None
+
+    def _latex(self, printer: Any) -> str:
+        return rf"\int_0^t {printer._print(self.args[0])}\,d\tau"
+
+
+def initial_symbol(state: str) -> sympy.Symbol:
+    """The symbol of a storage state's initial value, ``<state>(0)``.
+
+    Parameters
+    ----------
+    state : str
+        State name (``p_L_a``).
+
+    Returns
+    -------
+    sympy.Symbol
+        ``p_L_a(0)``.
+
+    Examples
+    --------
+    >>> initial_symbol("q_C1")
+    q_C1(0)
+    """
+    return sympy.Symbol(f"{state}(0)")
+
+
+# ----------------------------------------------------------------------------------
+# Result types
+# ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Relation:
+    """One relation of the diagnostic model, ``expr = 0``.
+
+    Parameters
+    ----------
+    id : str
+        Unique identifier, ``<owner>:<role>`` (``j_a:balance``, ``R_a:law``, ``L_a:rate``).
+    owner : str
+        The junction, element or sensor it belongs to.
+    role : str
+        ``balance``, ``law``, ``storage``, ``rate``, ``source``, ``sensor``, ``tf1``...
+    expr : sympy.Expr
+        Left-hand side of ``expr = 0``, in variables and known symbols.
+    unknowns : tuple of str
+        The unknown variables it contains.
+    faults : tuple of str
+        The fault candidates it contains (parameters, known inputs, its sensor).
+    """
+
+    id: str
+    owner: str
+    role: str
+    expr: sympy.Expr
+    unknowns: tuple[str, ...]
+    faults: tuple[str, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Assignment:
+    """One step of the diagnostic causality: a relation computes one variable.
+
+    Parameters
+    ----------
+    variable : str
+        The variable computed.
+    relation : str
+        Identifier of the relation used.
+    mode : str
+        ``algebraic``, ``derivative`` (a storage element in derivative causality, or a
+        law solved through a ``D``), ``integral`` (storage kept in integral causality) or
+        ``loop`` (solved jointly with the other variables of an algebraic loop).
+    expr : sympy.Expr
+        The variable's value in other variables and known symbols.
+    uses : tuple of str
+        The variables ``expr`` uses.
+    """
+
+    variable: str
+    relation: str
+    mode: str
+    expr: sympy.Expr
+    uses: tuple[str, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class DiagnosticBondGraph:
+    """The diagnostic bond graph of a model and a sensor set.
+
+    Build it with :func:`diagnostic_bond_graph`.  Equality is by identity.
+
+    Parameters
+    ----------
+    name : str
+        Model name.
+    bg : BondGraph
+        The bond graph it was built from (not copied; do not modify it afterwards).
+    sensors : tuple of Sensor
+        The dualised detectors, in order.
+    signal_sources : mapping of str to str
+        Sensor name to ``"SSe"`` or ``"SSf"``.
+    known_inputs, unknown_inputs : tuple of str
+        Inputs treated as known signals, and inputs treated as unknown.
+    parameters : tuple of str
+        Parameters that appear in some relation.
+    variables : tuple of str
+        Unknown variables, in model order.
+    relations : tuple of Relation
+        Every relation, in model order.
+    assignments : tuple of Assignment
+        The diagnostic causality, in the order the variables were computed.
+    residuals : mapping of str to str
+        ARR name to the identifier of its residual-sink relation, in model order.
+    unresolved : tuple of str
+        Variables that could not be computed from known signals.
+    incomplete : tuple of str
+        Relations in the structurally over-determined part that are not used and still
+        contain unresolved variables (candidate ARRs that could not be completed).
+    storage : mapping of str to str
+        Storage element to ``"derivative"``, ``"integral"`` or ``"undetermined"``.
+    bicausal : tuple of str
+        Bonds whose effort and flow are imposed from the same end.
+    algebraic_loops : tuple of tuple of str
+        Variables of each algebraic loop solved jointly.
+    structural_redundancy : int
+        Redundancy of the structurally over-determined part (mixed causality).
+    causality : str
+        ``"derivative"`` (integration only where nothing else computes a variable) or
+        ``"algebraic"`` (no integration: a variable that needs one stays unresolved).
+    """
+
+    name: str
+    bg: BondGraph
+    sensors: tuple[Sensor, ...]
+    signal_sources: Mapping[str, str]
+    known_inputs: tuple[str, ...]
+    unknown_inputs: tuple[str, ...]
+    parameters: tuple[str, ...]
+    variables: tuple[str, ...]
+    relations: tuple[Relation, ...]
+    assignments: tuple[Assignment, ...]
+    residuals: Mapping[str, str]
+    unresolved: tuple[str, ...]
+    incomplete: tuple[str, ...]
+    storage: Mapping[str, str]
+    bicausal: tuple[str, ...]
+    algebraic_loops: tuple[tuple[str, ...], ...]
+    structural_redundancy: int
+    causality: str
+    _model: _Model = field(repr=False, compare=False)
+
+    def relation(self, rid: str) -> Relation:
+        """The relation with that identifier.
+
+        Parameters
+        ----------
+        rid : str
+            Relation identifier (``j_a:balance``).
+
+        Returns
+        -------
+        Relation
+            The relation.
+
+        Raises
+        ------
+        KeyError
+            If there is no such relation.
+        """
+        return self._model.relations[self._model.index[rid]]
+
+    def assignment(self, variable: str) -> Assignment | None:
+        """How a variable is computed, or None if it is unresolved.
+
+        Parameters
+        ----------
+        variable : str
+            Variable name (``e[j_1]``, ``p_L_a``).
+
+        Returns
+        -------
+        Assignment or None
+            The assignment.
+        """
+        for a in self.assignments:
+            if a.variable == variable:
+                return a
+        return None
+
+    def fault_relations(self) -> dict[str, tuple[str, ...]]:
+        """Fault candidate to the relations it appears in.
+
+        Returns
+        -------
+        dict
+            Fault name (parameter, known input, sensor) to relation identifiers.
+        """
+        out: dict[str, list[str]] = {}
+        for r in self.relations:
+            for f in r.faults:
+                out.setdefault(f, []).append(r.id)
+        order = _fault_order(self)
+        return {f: tuple(out[f]) for f in order if f in out}
+
+    def signal_graph(self) -> nx.DiGraph:
+        """The causal signal graph of the diagnostic bond graph.
+
+        An edge ``u -> v`` means that ``v`` is computed from ``u``.  Nodes are known
+        signals (``kind`` ``sensor``, ``input``, ``parameter``, ``initial``), variables
+        (``effort``, ``flow``, ``state``, ``input`` for unknown inputs) and one node per
+        ARR (``residual``, named by the ARR).  Edges carry the ``relation``, its
+        ``element`` and the ``mode`` of the step.  The paths from a parameter to an ARR
+        node are the causal paths along which a fault of that parameter reaches the
+        residual.
+
+        Returns
+        -------
+        networkx.DiGraph
+            The signal graph.
+
+        Examples
+        --------
+        >>> from bg_core.examples import load_example
+        >>> dbg = diagnostic_bond_graph(load_example("dc_motor"))
+        >>> g = dbg.signal_graph()
+        >>> g.has_edge("Ra", "e[b2]"), g.nodes["ARR_j_a"]["kind"]
+        (True, 'residual')
+        """
+        m = self._model
+        g = nx.DiGraph()
+        for s in self.sensors:
+            g.add_node(s.name, kind="sensor")
+        for u in self.known_inputs:
+            g.add_node(u, kind="input")
+        for p in self.parameters:
+            g.add_node(p, kind="parameter")
+        for v in self.variables:
+            g.add_node(v, kind=m.var_kind[v])
+        for a in self.assignments:
+            r = self.relation(a.relation)
+            for s in _relation_sources(m, r, exclude=a.variable):
+                if s not in g:
+                    g.add_node(s, kind="initial")
+                g.add_edge(s, a.variable, relation=r.id, element=r.owner, mode=a.mode)
+            if a.mode == "integral":
+                x0 = initial_symbol(a.variable).name
+                g.add_node(x0, kind="initial")
+                g.add_edge(x0, a.variable, relation=r.id, element=r.owner, mode=a.mode)
+        for name, rid in self.residuals.items():
+            r = self.relation(rid)
+            g.add_node(name, kind="residual", relation=rid, element=r.owner)
+            for s in _relation_sources(m, r, exclude=None):
+                g.add_edge(s, name, relation=rid, element=r.owner, mode="residual")
+        return g
+
+
+# ----------------------------------------------------------------------------------
+# The relation model
+# ----------------------------------------------------------------------------------
+
+
+@dataclass(eq=False)
+class _Model:
+    """Relations of one bond graph and sensor set (mutable cache of solutions)."""
+
+    relations: list[Relation]
+    index: dict[str, int]
+    var_kind: dict[str, str]
+    variables: list[str]
+    known: set[str]
+    symbols: dict[str, sympy.Symbol]
+    rate_state: dict[int, str]  # rate relation index -> its state variable
+    priority: list[int]
+    bond_vars: dict[str, tuple[str, str]]
+    class_junctions: dict[str, frozenset[str]]
+    var_owner: dict[str, tuple[str, ...]]
+    storage_elements: dict[str, tuple[str, ...]]  # element -> its state variables
+    signal_sources: dict[str, str]
+    sensors: tuple[Sensor, ...]
+    known_inputs: tuple[str, ...]
+    unknown_inputs: tuple[str, ...]
+    parameters: tuple[str, ...]
+    param_order: tuple[str, ...]
+    input_order: tuple[str, ...]
+    _solutions: dict[tuple[int, str], tuple[sympy.Expr, str] | None] = field(
+        default_factory=dict)
+
+    def solve(self, ri: int, var: str) -> tuple[sympy.Expr, str] | None:
+        """Solve relation ``ri`` for ``var``: (expression, mode) or None."""
+        key = (ri, var)
+        if key not in self._solutions:
+            self._solutions[key] = _solve_relation(self, ri, var)
+        return self._solutions[key]
+
+
+# Priority of the step that computes a variable (smaller first).  The balance of a
+# junction that carries a detector comes after the others, so that it tends to be left
+# over as the residual sink (the junction form of the ARRs).
+_P_SENSOR, _P_SOURCE, _P_LAW, _P_BALANCE, _P_SENSED_BALANCE, _P_INTEGRAL = 0, 1, 2, 3, 4, 5
+
+
+def _flow_sign(bond: Bond, element: str) -> int:
+    return 1 if bond.head.element == element else -1
+
+
+class _UnionFind:
+    def __init__(self) -> None:
+        self.parent: dict[tuple[str, str], tuple[str, str]] = {}
+
+    def find(self, x: tuple[str, str]) -> tuple[str, str]:
+        self.parent.setdefault(x, x)
+        while self.parent[x] != x:
+            self.parent[x] = self.parent[self.parent[x]]
+            x = self.parent[x]
+        return x
+
+    def union(self, a: tuple[str, str], b: tuple[str, str]) -> None:
+        ra, rb = self.find(a), self.find(b)
+        if ra != rb:
+            self.parent[rb] = ra
+
+
+def _bond_variables(bg: BondGraph) -> tuple[dict[str, tuple[str, str]], dict[str, str],
+                                           dict[str, frozenset[str]]]:
+    """Variable names of each bond's (effort, flow), with junction aliasing.
+
+    Returns the names per bond, the kind of each variable, and the junctions that share
+    each junction variable.
+    """
+    uf = _UnionFind()
+    for name, el in bg.elements.items():
+        if el.kind in JUNCTION_KINDS:
+            which = "e" if el.kind is ElementKind.ZERO else "f"
+            bonds = bg.bonds_of(name)
+            for b in bonds[1:]:
+                uf.union((bonds[0].name, which), (b.name, which))
+    class_name: dict[tuple[str, str], str] = {}
+    members: dict[tuple[str, str], set[str]] = {}
+    for name, el in bg.elements.items():
+        if el.kind in JUNCTION_KINDS:
+            which = "e" if el.kind is ElementKind.ZERO else "f"
+            root = uf.find((bg.bonds_of(name)[0].name, which))
+            class_name.setdefault(root, f"{which}[{name}]")
+            members.setdefault(root, set()).add(name)
+    bond_level = {f"{w}[{b.name}]" for b in bg.bonds for w in "ef"
+                  if uf.find((b.name, w)) not in class_name}
+    for root, nm in list(class_name.items()):
+        if nm in bond_level:  # a junction named like a bond: keep the names apart
+            class_name[root] = f"{nm[:-1]}*]"
+    out: dict[str, tuple[str, str]] = {}
+    kinds: dict[str, str] = {}
+    junctions: dict[str, frozenset[str]] = {}
+    for b in bg.bonds:
+        pair = []
+        for which in ("e", "f"):
+            root = uf.find((b.name, which))
+            nm = class_name.get(root, f"{which}[{b.name}]")
+            if root in members:
+                junctions[nm] = frozenset(members[root])
+            pair.append(nm)
+            kinds[nm] = "effort" if which == "e" else "flow"
+        out[b.name] = (pair[0], pair[1])
+    return out, kinds, junctions
+
+
+def _build_model(
+    bg: BondGraph,
+    sensors: Sequence[Sensor],
+    unknown_inputs: Sequence[str],
+) -> _Model:
+    bg.validate()
+    params = tuple(bg.parameters)
+    inputs = tuple(bg.inputs)
+    unknown = tuple(u for u in inputs if u in set(unknown_inputs))
+    bad = [u for u in unknown_inputs if u not in bg.inputs]
+    if bad:
+        raise ElementError(
+            f"model {bg.name!r}: unknown input {bad[0]!r} is not an input of the model "
+            f"(inputs: {', '.join(inputs) or 'none'})")
+    known_inputs = tuple(u for u in inputs if u not in unknown)
+    names_taken = set(params) | set(inputs)
+    for s in sensors:
+        if s.name in names_taken:
+            raise StructuralError(
+                f"sensor {s.name!r}: its name is also a parameter or input of model "
+                f"{bg.name!r}, so the measured signal would be ambiguous; rename the sensor")
+        if s.at not in bg.elements:
+            raise ElementError(f"sensor {s.name!r}: 'at' names unknown element {s.at!r}")
+    bond_vars, var_kind, class_junctions = _bond_variables(bg)
+    syms: dict[str, sympy.Symbol] = {}
+
+    def sym(name: str) -> sympy.Symbol:
+        if name not in syms:
+            syms[name] = sympy.Symbol(name)
+        return syms[name]
+
+    relations: list[Relation] = []
+    priority: list[int] = []
+    rate_state: dict[int, str] = {}
+    storage_elements: dict[str, tuple[str, ...]] = {}
+    states: list[str] = []
+    known = {*params, *known_inputs, *(s.name for s in sensors), "t"}
+    fault_names = {*params, *known_inputs}
+
+    def eff(b: Bond) -> sympy.Symbol:
+        return sym(bond_vars[b.name][0])
+
+    def flo(b: Bond) -> sympy.Symbol:
+        return sym(bond_vars[b.name][1])
+
+    def add(owner: str, role: str, expr: sympy.Expr, prio: int, *,
+            sensor: str | None = None, state: str | None = None) -> None:
+        rid = f"{owner}:{role}"
+        free = sorted((s.name for s in expr.free_symbols), key=str)
+        unknowns = tuple(n for n in free if n not in known)
+        faults = tuple(n for n in free if n in fault_names)
+        if sensor is not None:
+            faults = (*faults, sensor)
+        if state is not None:
+            rate_state[len(relations)] = state
+        relations.append(Relation(rid, owner, role, expr, unknowns, faults))
+        priority.append(prio)
+
+    # states first, so that modulated expressions can refer to them
+    for name, el in bg.elements.items():
+        if el.kind in (ElementKind.C, ElementKind.I):
+            st = state_name(name, el.kind)
+            states.append(st)
+            var_kind[st] = "state"
+            storage_elements[name] = (st,)
+        elif el.kind in FIELD_KINDS:
+            sts = tuple(state_name(name, el.kind, p) for p in el.ports)
+            for st in sts:
+                var_kind[st] = "state"
+            states.extend(sts)
+            storage_elements[name] = sts
+    for u in unknown:
+        var_kind[u] = "input"
+    clash = sorted(set(states) & (set(params) | set(inputs)))
+    if clash:
+        raise StructuralError(
+            f"model {bg.name!r}: {clash[0]!r} is both a storage state and a parameter or "
+            "input name")
+
+    for name, el in bg.elements.items():
+        k = el.kind
+        bonds = bg.bonds_of(name)
+        if k in (ElementKind.SE, ElementKind.MSE):
+            (b,) = bonds
+            add(name, "source", eff(b) - el.exprs["effort"], _P_SOURCE)
+        elif k in (ElementKind.SF, ElementKind.MSF):
+            (b,) = bonds
+            add(name, "source", flo(b) - el.exprs["flow"], _P_SOURCE)
+        elif k is ElementKind.R:
+            (b,) = bonds
+            s = _flow_sign(b, name)
+            e, f = eff(b), flo(b)
+            le, lf = LAW_SYMBOLS["e"], LAW_SYMBOLS["f"]
+            if el.law is None:
+                expr = e - el.exprs["r"] * s * f
+            elif el.law.output == "e":
+                expr = e - el.law.expr.xreplace({lf: s * f})
+            else:
+                expr = s * f - el.law.expr.xreplace({le: e})
+            add(name, "law", expr, _P_LAW)
+        elif k is ElementKind.C:
+            (b,) = bonds
+            s = _flow_sign(b, name)
+            q = sym(storage_elements[name][0])
+            e, f = eff(b), flo(b)
+            if el.law is None:
+                add(name, "storage", q - el.exprs["c"] * e, _P_LAW)
+            else:
+                add(name, "storage", e - el.law.expr.xreplace({LAW_SYMBOLS["q"]: q}), _P_LAW)
+            add(name, "rate", s * f - D(q), _P_LAW, state=q.name)
+        elif k is ElementKind.I:
+            (b,) = bonds
+            s = _flow_sign(b, name)
+            p = sym(storage_elements[name][0])
+            e, f = eff(b), flo(b)
+            if el.law is None:
+                add(name, "storage", p - el.exprs["i"] * s * f, _P_LAW)
+            else:
+                add(name, "storage", s * f - el.law.expr.xreplace({LAW_SYMBOLS["p"]: p}),
+                    _P_LAW)
+            add(name, "rate", e - D(p), _P_LAW, state=p.name)
+        elif k in FIELD_KINDS:
+            fb = [bg.port_bond(name, port) for port in el.ports]
+            m = sympy.Matrix(el.matrix)
+            sts = [sym(x) for x in storage_elements[name]]
+            signs = [_flow_sign(b, name) for b in fb]
+            if k is ElementKind.IF:
+                fin = sympy.Matrix([signs[j] * flo(b) for j, b in enumerate(fb)])
+                pv = m * fin
+                for j, port in enumerate(el.ports):
+                    add(name, f"storage.{port}", sts[j] - pv[j], _P_LAW)
+                    add(name, f"rate.{port}", eff(fb[j]) - D(sts[j]), _P_LAW,
+                        state=sts[j].name)
+            else:
+                qv = m * sympy.Matrix([eff(b) for b in fb])
+                for j, port in enumerate(el.ports):
+                    add(name, f"storage.{port}", sts[j] - qv[j], _P_LAW)
+                    add(name, f"rate.{port}", signs[j] * flo(fb[j]) - D(sts[j]), _P_LAW,
+                        state=sts[j].name)
+        elif k in JUNCTION_KINDS:
+            if k is ElementKind.ZERO:
+                terms = [_flow_sign(b, name) * flo(b) for b in bonds]
+            else:
+                terms = [_flow_sign(b, name) * eff(b) for b in bonds]
+            add(name, "balance", sympy.Add(*terms), _P_BALANCE)
+        elif k in (ElementKind.TF, ElementKind.MTF, ElementKind.GY, ElementKind.MGY):
+            b1 = bg.port_bond(name, "1")
+            b2 = bg.port_bond(name, "2")
+            t1 = 1 if b1.head.element == name else -1
+            t2 = 1 if b2.tail.element == name else -1
+            if k in (ElementKind.TF, ElementKind.MTF):
+                n = el.exprs["n"]
+                add(name, "effort", eff(b1) - n * eff(b2), _P_LAW)
+                add(name, "flow", flo(b2) - t1 * t2 * n * flo(b1), _P_LAW)
+            else:
+                r = el.exprs["r"]
+                add(name, "port1", eff(b1) - r * t2 * flo(b2), _P_LAW)
+                add(name, "port2", eff(b2) - r * t1 * flo(b1), _P_LAW)
+        # detectors as elements carry no power bond: nothing to add
+    sensed = set()
+    for s in sensors:
+        if s.at in bg.elements and bg.elements[s.at].kind in JUNCTION_KINDS:
+            sensed.add(s.at)
+        elif s.at in bg.elements:
+            sensed.update(b.other(s.at) for b in bg.bonds_of(s.at))
+    for i, r in enumerate(relations):
+        if r.role == "balance" and r.owner in sensed:
+            priority[i] = _P_SENSED_BALANCE
+    signal_sources: dict[str, str] = {}
+    for s in sensors:
+        target = bg.elements[s.at]
+        tb = bg.bonds_of(s.at)
+        if target.kind in JUNCTION_KINDS:
+            want = ElementKind.ZERO if s.kind is ElementKind.DE else ElementKind.ONE
+            if target.kind is not want:
+                raise ElementError(
+                    f"sensor {s.name!r}: a {s.kind.value} goes on a {want.value}-junction, "
+                    f"but {s.at!r} is a {target.kind.value}-junction")
+        elif target.kind not in (ElementKind.SE, ElementKind.SF, ElementKind.MSE,
+                                 ElementKind.MSF, ElementKind.R, ElementKind.C,
+                                 ElementKind.I):
+            raise ElementError(
+                f"sensor {s.name!r}: 'at' must be a junction or a one-port element, found "
+                f"{target.kind.value} {s.at!r}")
+        if not tb:
+            raise ElementError(f"sensor {s.name!r}: element {s.at!r} has no bond to measure")
+        var = eff(tb[0]) if s.kind is ElementKind.DE else flo(tb[0])
+        add(s.name, "sensor", sym(s.name) - var, _P_SENSOR, sensor=s.name)
+        signal_sources[s.name] = "SSe" if s.kind is ElementKind.DE else "SSf"
+
+    ids = [r.id for r in relations]
+    dup = [i for i in ids if ids.count(i) > 1]
+    if dup:
+        raise StructuralError(
+            f"model {bg.name!r}: two relations are both named {dup[0]!r} (a sensor shares "
+            "its name with an element); rename the sensor")
+    var_order: list[str] = []
+    for b in bg.bonds:
+        for v in bond_vars[b.name]:
+            if v not in var_order:
+                var_order.append(v)
+    var_order.extend(states)
+    var_order.extend(unknown)
+    used = {u for r in relations for u in r.unknowns}
+    stray = sorted(used - set(var_order))
+    if stray:
+        raise StructuralError(
+            f"model {bg.name!r}: an element expression uses {stray[0]!r}, which is neither a "
+            "parameter, an input, a state nor a sensor")
+    var_owner: dict[str, list[str]] = {}
+    for r in relations:
+        for u in r.unknowns:
+            var_owner.setdefault(u, []).append(r.owner)
+    return _Model(
+        relations=relations,
+        index={r.id: i for i, r in enumerate(relations)},
+        var_kind=var_kind,
+        variables=var_order,
+        known=known,
+        symbols=syms,
+        rate_state=rate_state,
+        priority=priority,
+        bond_vars=bond_vars,
+        class_junctions=class_junctions,
+        var_owner={k: tuple(v) for k, v in var_owner.items()},
+        storage_elements=storage_elements,
+        signal_sources=signal_sources,
+        sensors=tuple(sensors),
+        known_inputs=known_inputs,
+        unknown_inputs=unknown,
+        parameters=tuple(p for p in params if any(p in r.faults for r in relations)),
+        param_order=params,
+        input_order=inputs,
+    )
+
+
+def _replace_ops(expr: sympy.Expr) -> tuple[sympy.Expr, dict[sympy.Symbol, sympy.Expr]]:
+    """Replace D(...) and Int(...) atoms by fresh symbols."""
+    atoms = sorted(expr.atoms(D, Int), key=sympy.default_sort_key)
+    if not atoms:
+        return expr, {}
+    rep = {a: sympy.Dummy(f"op{i}") for i, a in enumerate(atoms)}
+    return expr.xreplace(rep), {v: k for k, v in rep.items()}
+
+
+def _solve_relation(m: _Model, ri: int, var: str) -> tuple[sympy.Expr, str] | None:
+    rel = m.relations[ri]
+    v = m.symbols[var]
+    if ri in m.rate_state and m.rate_state[ri] == var:
+        # D(x) = rate  ->  x = x(0) + Int(rate)
+        rate = rel.expr + D(v)
+        return initial_symbol(var) + Int(rate), "integral"
+    expr, back = _replace_ops(rel.expr)
+    if v not in expr.free_symbols:
+        return None  # the variable only appears under an operator
+    sol: sympy.Expr | None = None
+    coeff = sympy.diff(expr, v)
+    if v not in coeff.free_symbols and coeff != 0:
+        rest = expr.xreplace({v: sympy.Integer(0)})
+        sol = -rest / coeff
+    elif sympy.count_ops(expr) <= 60:
+        try:
+            sols = sympy.solve(expr, v, dict=False)
+        except (NotImplementedError, TypeError, ValueError, AttributeError):
+            sols = []
+        if isinstance(sols, list) and len(sols) == 1:
+            sol = sols[0]
+    if sol is None:
+        return None
+    if back:
+        sol = sol.xreplace(back)
+    mode = "derivative" if sol.has(D) else "algebraic"
+    return sol, mode
+
+
+# ----------------------------------------------------------------------------------
+# Ranking: the diagnostic causality
+# ----------------------------------------------------------------------------------
+
+
+@dataclass
+class _Ranking:
+    assignments: list[Assignment]
+    residuals: list[int]
+    known: set[str]
+    used: set[int]
+    loops: list[tuple[str, ...]]
+    pending: list[int]
+
+
+def _rank(
+    m: _Model,
+    subset: Iterable[int] | None = None,
+    *,
+    integral: bool = True,
+    symbolic: bool = True,
+) -> _Ranking:
+    """Propagate known variables through the relations (see the module docstring)."""
+    rels = m.relations
+    active = list(range(len(rels))) if subset is None else sorted(set(subset))
+    active_set = set(active)
+    var_rel: dict[str, list[int]] = {}
+    count: dict[int, int] = {}
+    for ri in active:
+        count[ri] = len(rels[ri].unknowns)
+        for u in rels[ri].unknowns:
+            var_rel.setdefault(u, []).append(ri)
+    known: set[str] = set()
+    used: set[int] = set()
+    residuals: list[int] = []
+    assignments: list[Assignment] = []
+    loops: list[tuple[str, ...]] = []
+    heap: list[tuple[int, int]] = []
+    failed: set[tuple[int, str]] = set()
+
+    def single_unknown(ri: int) -> str:
+        for u in rels[ri].unknowns:
+            if u not in known:
+                return u
+        raise AssertionError  # pragma: no cover
+
+    def push(ri: int) -> None:
+        u = single_unknown(ri)
+        prio = m.priority[ri]
+        if ri in m.rate_state and m.rate_state[ri] == u:
+            if not integral:
+                return
+            prio = _P_INTEGRAL
+        heapq.heappush(heap, (prio, ri))
+
+    def learn(var: str) -> None:
+        known.add(var)
+        for rj in var_rel.get(var, ()):
+            count[rj] -= 1
+            if rj in used:
+                continue
+            if count[rj] == 0:
+                residuals.append(rj)
+                used.add(rj)
+            elif count[rj] == 1:
+                push(rj)
+
+    for ri in active:
+        if count[ri] == 0:
+            residuals.append(ri)
+            used.add(ri)
+        elif count[ri] == 1:
+            push(ri)
+    while True:
+        while heap:
+            _, ri = heapq.heappop(heap)
+            if ri in used or count[ri] != 1:
+                continue
+            u = single_unknown(ri)
+            if (ri, u) in failed:
+                continue
+            sol = m.solve(ri, u) if symbolic or ri in m.rate_state else _structural(m, ri, u)
+            if sol is None:
+                failed.add((ri, u))
+                continue
+            expr, mode = sol
+            used.add(ri)
+            uses = tuple(sorted((s.name for s in expr.free_symbols if s.name in var_rel
+                                 and s.name != u), key=str)) if symbolic else ()
+            assignments.append(Assignment(u, rels[ri].id, mode, expr, uses))
+            learn(u)
+        block = _find_loop(m, active, used, known, failed)
+        if block is None:
+            break
+        ris, vs, sol_map = block
+        loops.append(tuple(vs))
+        for ri in ris:
+            used.add(ri)
+        for ri, v in zip(ris, vs, strict=True):
+            expr = sol_map[v]
+            uses = tuple(sorted((s.name for s in expr.free_symbols if s.name in var_rel
+                                 and s.name not in vs), key=str))
+            assignments.append(Assignment(v, rels[ri].id, "loop", expr, uses))
+        for v in vs:
+            learn(v)
+    pending = [ri for ri in active if ri not in used]
+    _ = active_set
+    return _Ranking(assignments, sorted(residuals), known, used, loops, pending)
+
+
+def _structural(m: _Model, ri: int, var: str) -> tuple[sympy.Expr, str] | None:
+    """Solvability without building the solution (placement fast path)."""
+    return m.solve(ri, var)
+
+
+def _find_loop(
+    m: _Model, active: Sequence[int], used: set[int], known: set[str],
+    failed: set[tuple[int, str]],
+) -> tuple[list[int], list[str], dict[str, sympy.Expr]] | None:
+    """Find and solve the smallest algebraic loop among the unused relations."""
+    rels = m.relations
+    cand = [ri for ri in active if ri not in used and ri not in m.rate_state]
+    if len(cand) < 2:
+        return None
+    g = nx.Graph()
+    var_nodes = set()
+    for ri in cand:
+        g.add_node(("r", ri))
+        for u in rels[ri].unknowns:
+            if u not in known:
+                g.add_edge(("r", ri), ("v", u))
+                var_nodes.add(("v", u))
+    if not var_nodes:
+        return None
+    top = [("r", ri) for ri in cand]
+    matching = nx.bipartite.hopcroft_karp_matching(g, top_nodes=top)
+    match_r = {n[1]: matching[n][1] for n in top if n in matching}
+    match_v = {v: r for r, v in match_r.items()}
+    dg = nx.DiGraph()
+    for ri in match_r:
+        dg.add_node(ri)
+    for ri in match_r:
+        for u in rels[ri].unknowns:
+            if u in known:
+                continue
+            rj = match_v.get(u)
+            if rj is not None and rj != ri:
+                dg.add_edge(rj, ri)
+    comps = []
+    cond = nx.condensation(dg)
+    for c in cond.nodes:
+        if cond.in_degree(c) != 0:
+            continue
+        members = sorted(cond.nodes[c]["members"])
+        if len(members) < 2:
+            continue
+        vs = [match_r[ri] for ri in members]
+        vset = set(vs)
+        closed = all(u in known or u in vset for ri in members for u in rels[ri].unknowns)
+        if closed:
+            comps.append((len(members), members[0], members, vs))
+    for _, _, members, vs in sorted(comps):
+        sol = _solve_block(m, members, vs)
+        if sol is not None:
+            return members, vs, sol
+    return None
+
+
+def _solve_block(m: _Model, ris: list[int], vs: list[str]) -> dict[str, sympy.Expr] | None:
+    rels = m.relations
+    syms = [m.symbols[v] for v in vs]
+    back: dict[sympy.Symbol, sympy.Expr] = {}
+    eqs = []
+    for ri in ris:
+        e, b = _replace_ops(rels[ri].expr)
+        # make dummy names unique across relations
+        rep = {d: sympy.Dummy(d.name) for d in b}
+        e = e.xreplace(rep)
+        back.update({rep[d]: v for d, v in b.items()})
+        eqs.append(e)
+    linear = all(not sympy.diff(e, x).has(*syms) for e in eqs for x in syms)
+    if linear:
+        a, rhs = sympy.linear_eq_to_matrix(eqs, syms)
+        n = len(syms)
+        if (a.det() == 0) if n <= 4 else (a.rank() < n):
+            return None
+        sol = a.LUsolve(rhs)
+        if n <= 6:
+            sol = sol.applyfunc(sympy.cancel)
+        out = {v: sol[i].xreplace(back) for i, v in enumerate(vs)}
+        return out
+    if len(syms) <= 3:
+        try:
+            sols = sympy.solve(eqs, syms, dict=True)
+        except (NotImplementedError, TypeError, ValueError, AttributeError):
+            sols = []
+        if len(sols) == 1 and set(sols[0]) == set(syms):
+            return {v: sols[0][s].xreplace(back) for v, s in zip(vs, syms, strict=True)}
+    return None
+
+
+# ----------------------------------------------------------------------------------
+# Structural analysis (Dulmage-Mendelsohn over-determined part, MSO sets)
+# ----------------------------------------------------------------------------------
+
+
+def _incidence(m: _Model, subset: Iterable[int]) -> dict[int, tuple[str, ...]]:
+    return {ri: m.relations[ri].unknowns for ri in subset}
+
+
+def _mplus(inc: Mapping[int, Sequence[str]]) -> tuple[frozenset[int], frozenset[str]]:
+    """Over-determined part (M+) of a structure: relations and their variables."""
+    if not inc:
+        return frozenset(), frozenset()
+    g = nx.Graph()
+    rows = [("r", ri) for ri in inc]
+    g.add_nodes_from(rows)
+    for ri, vs in inc.items():
+        for v in vs:
+            g.add_edge(("r", ri), ("v", v))
+    matching = nx.bipartite.hopcroft_karp_matching(g, top_nodes=rows)
+    start = [r for r in rows if r not in matching]
+    seen_r = set(start)
+    seen_v: set[tuple[str, str]] = set()
+    stack = list(start)
+    while stack:
+        r = stack.pop()
+        for v in g[r]:
+            if v in seen_v:
+                continue
+            seen_v.add(v)
+            r2 = matching.get(v)
+            if r2 is not None and r2 not in seen_r:
+                seen_r.add(r2)
+                stack.append(r2)
+    return frozenset(r[1] for r in seen_r), frozenset(v[1] for v in seen_v)
+
+
+def overdetermined_part(dbg: DiagnosticBondGraph) -> tuple[str, ...]:
+    """The relations of the structurally over-determined part M+ (mixed causality).
+
+    Parameters
+    ----------
+    dbg : DiagnosticBondGraph
+        The diagnostic bond graph.
+
+    Returns
+    -------
+    tuple of str
+        Relation identifiers, in model order.
+
+    References
+    ----------
+    .. [1] A. L. Dulmage, N. S. Mendelsohn, "Coverings of bipartite graphs", *Canadian J.
+       Math.* 10 (1958) 517-534.
+
+    Examples
+    --------
+    >>> from bg_core.examples import load_example
+    >>> len(overdetermined_part(diagnostic_bond_graph(load_example("dc_motor"))))
+    15
+    """
+    m = dbg._model
+    rel, _ = _mplus(_incidence(m, range(len(m.relations))))
+    return tuple(m.relations[ri].id for ri in sorted(rel))
+
+
+def structural_redundancy(dbg: DiagnosticBondGraph) -> int:
+    """Structural redundancy: relations minus variables of the over-determined part.
+
+    Parameters
+    ----------
+    dbg : DiagnosticBondGraph
+        The diagnostic bond graph.
+
+    Returns
+    -------
+    int
+        The redundancy (the number of independent ARRs when every unknown of the
+        over-determined part can be eliminated).
+
+    Examples
+    --------
+    >>> from bg_core.examples import load_example
+    >>> structural_redundancy(diagnostic_bond_graph(load_example("two_tank")))
+    2
+    """
+    return dbg.structural_redundancy
+
+
+def _redundancy(m: _Model, subset: Iterable[int]) -> int:
+    rel, var = _mplus(_incidence(m, subset))
+    return len(rel) - len(var)
+
+
+def minimal_overdetermined_sets(
+    dbg: DiagnosticBondGraph, *, max_sets: int = 2000
+) -> tuple[tuple[str, ...], ...]:
+    """The minimal structurally over-determined (MSO) relation sets.
+
+    Each MSO set has redundancy one and gives one residual; together they make the
+    *extended* residual set.  The search removes one equivalence class of relations at a
+    time from a proper over-determined set and keeps its over-determined part, visiting
+    each set once (the lumping of Krysander et al. 2008, with memoisation).
+
+    Parameters
+    ----------
+    dbg : DiagnosticBondGraph
+        The diagnostic bond graph.
+    max_sets : int
+        Stop after this many MSO sets (a :class:`~bg_core.exceptions.StructuralError`
+        is raised if the limit is hit, so a truncated set is never mistaken for all).
+
+    Returns
+    -------
+    tuple of tuple of str
+        Each MSO as relation identifiers in model order; the sets sorted by their
+        smallest model index.
+
+    Raises
+    ------
+    StructuralError
+        If there are more than ``max_sets`` MSO sets.
+
+    References
+    ----------
+    .. [1] M. Krysander, J. Aslund, M. Nyberg, *IEEE Trans. SMC-A* 38(1) (2008) 197-206.
+
+    Examples
+    --------
+    >>> from bg_core.examples import load_example
+    >>> len(minimal_overdetermined_sets(diagnostic_bond_graph(load_example("dc_motor"))))
+    4
+    """
+    m = dbg._model
+    found = _msos(m, max_sets)
+    out = [tuple(m.relations[ri].id for ri in sorted(s)) for s in found]
+    return tuple(sorted(out, key=lambda s: sorted(m.index[r] for r in s)))
+
+
+def _msos(m: _Model, max_sets: int) -> list[frozenset[int]]:
+    start, _ = _mplus(_incidence(m, range(len(m.relations))))
+    if not start:
+        return []
+    found: list[frozenset[int]] = []
+    seen: set[frozenset[int]] = set()
+    stack = [start]
+    unknowns = [set(r.unknowns) for r in m.relations]
+    while stack:
+        s = stack.pop()
+        if s in seen:
+            continue
+        seen.add(s)
+        nvars = len(set().union(*(unknowns[ri] for ri in s)))
+        phi = len(s) - nvars
+        if phi == 1:
+            found.append(s)
+            if len(found) > max_sets:
+                raise StructuralError(
+                    f"more than {max_sets} minimal over-determined sets; raise max_sets "
+                    "or analyse a smaller sensor set")
+            continue
+        remaining = sorted(s)
+        done: set[int] = set()
+        for ri in remaining:
+            if ri in done:
+                continue
+            child, _ = _mplus(_incidence(m, s - {ri}))
+            done |= s - child
+            if child and child not in seen:
+                stack.append(child)
+    return found
+
+
+# ----------------------------------------------------------------------------------
+# Construction
+# ----------------------------------------------------------------------------------
+
+
+def _select_sensors(bg: BondGraph, sensors: Sequence[str | Sensor] | None) -> tuple[Sensor, ...]:
+    if sensors is None:
+        return tuple(s for s in bg.sensors.values() if s.diagnostic)
+    out = []
+    for s in sensors:
+        if isinstance(s, Sensor):
+            out.append(s)
+        elif s in bg.sensors:
+            out.append(bg.sensors[s])
+        else:
+            raise ElementError(
+                f"model {bg.name!r}: no sensor {s!r} (sensors: "
+                f"{', '.join(bg.sensors) or 'none'})")
+    names = [s.name for s in out]
+    dup = [n for n in names if names.count(n) > 1]
+    if dup:
+        raise ElementError(f"model {bg.name!r}: sensor {dup[0]!r} is given twice")
+    return tuple(out)
+
+
+def _fault_order(dbg: DiagnosticBondGraph) -> tuple[str, ...]:
+    return (*dbg.parameters, *(u for u in dbg.known_inputs
+                               if any(u in r.faults for r in dbg.relations)),
+            *(s.name for s in dbg.sensors))
+
+
+def _relation_sources(m: _Model, r: Relation, exclude: str | None) -> list[str]:
+    out = []
+    for s in sorted((x.name for x in r.expr.free_symbols), key=str):
+        if s == exclude or s == "t":
+            continue
+        out.append(s)
+    return out
+
+
+def _storage_forms(m: _Model, ranking: _Ranking) -> dict[str, str]:
+    mode_of = {a.relation: a.mode for a in ranking.assignments}
+    rate_var = {m.relations[ri].id: st for ri, st in m.rate_state.items()}
+    out: dict[str, str] = {}
+    for el, sts in m.storage_elements.items():
+        forms = set()
+        for rid, st in rate_var.items():
+            if st not in sts:
+                continue
+            mode = mode_of.get(rid)
+            ri = m.index[rid]
+            if mode == "integral":
+                forms.add("integral")
+            elif mode is not None or ri in ranking.residuals:
+                forms.add("derivative")
+            else:
+                forms.add("undetermined")
+        if forms == {"derivative"}:
+            out[el] = "derivative"
+        elif "integral" in forms:
+            out[el] = "integral"
+        else:
+            out[el] = "undetermined"
+    return out
+
+
+def _bicausal(bg: BondGraph, m: _Model, ranking: _Ranking) -> tuple[str, ...]:
+    """Bonds whose effort and flow are both imposed from the same end."""
+    owner_of: dict[str, str] = {}
+    for a in ranking.assignments:
+        owner_of[a.variable] = m.relations[m.index[a.relation]].owner
+    sensor_at = {s.name: s.at for s in m.sensors}
+    out = []
+    for b in bg.bonds:
+        ends = (b.tail.element, b.head.element)
+
+        def imposer(var: str) -> int | None:
+            owner = owner_of.get(var)
+            if owner is None:
+                return None
+            owner = sensor_at.get(owner, owner)
+            if owner in ends:
+                return ends.index(owner)
+            # a junction variable computed elsewhere: the junction end passes it on
+            shared = [i for i, x in enumerate(ends) if x in m.class_junctions.get(var, ())]
+            return shared[0] if len(shared) == 1 else None
+
+        ev, fv = m.bond_vars[b.name]
+        se, sf = imposer(ev), imposer(fv)
+        if se is not None and se == sf:
+            out.append(b.name)
+    return tuple(out)
+
+
+def _arr_names(m: _Model, residuals: Sequence[int]) -> dict[str, str]:
+    names: dict[str, str] = {}
+    per_owner: dict[str, int] = {}
+    for ri in residuals:
+        r = m.relations[ri]
+        per_owner[r.owner] = per_owner.get(r.owner, 0) + 1
+        base = f"ARR_{r.owner}"
+        name = base if per_owner[r.owner] == 1 else f"{base}_{per_owner[r.owner]}"
+        names[name] = r.id
+    return names
+
+
+def diagnostic_bond_graph(
+    bg: BondGraph,
+    *,
+    sensors: Sequence[str | Sensor] | None = None,
+    unknown_inputs: Sequence[str] = (),
+    causality: str = "derivative",
+) -> DiagnosticBondGraph:
+    """Build the diagnostic bond graph of a model and its sensors.
+
+    Detectors are dualised into signal sources (SSe for a De, SSf for a Df), known
+    sources and parameters are known, and the diagnostic causality is assigned by
+    propagation with preferred derivative causality (see the module docstring).  The
+    relations left over, with every variable known, are the residual sinks of the ARRs.
+
+    Parameters
+    ----------
+    bg : BondGraph
+        The model.
+    sensors : sequence of str or Sensor, optional
+        Sensors to use: names of the model's sensors, or extra :class:`Sensor` objects
+        (for placement studies).  By default every diagnostic sensor of the model
+        (``[sensors]`` in the model file, not ``[outputs]``).
+    unknown_inputs : sequence of str
+        Inputs whose value the diagnoser does not know (a disturbance, or a source that a
+        sensor measures instead).  They become unknown variables; each one that a
+        sensor makes computable costs one ARR.
+    causality : str
+        ``"derivative"`` (default): integral causality only where no derivative or
+        algebraic step computes a variable.  ``"algebraic"``: never integrate, so that
+        every ARR is realisable in derivative causality; storage that would need it is
+        left unresolved.
+
+    Returns
+    -------
+    DiagnosticBondGraph
+        Relations, diagnostic causality, residual sinks and what could not be resolved.
+
+    Raises
+    ------
+    ElementError
+        On an unknown sensor or input name, or a sensor in a place it cannot measure.
+    StructuralError
+        On a name clash between a sensor and a parameter or input.
+
+    References
+    ----------
+    .. [1] Samantaray et al., *Simulation Modelling Practice and Theory* 14 (2006) 237-262.
+    .. [2] Ould Bouamama et al., ICBGM'03, 2003.
+
+    Examples
+    --------
+    >>> from bg_core.examples import load_example
+    >>> dbg = diagnostic_bond_graph(load_example("dc_motor"))
+    >>> dict(dbg.residuals)
+    {'ARR_j_a': 'j_a:balance', 'ARR_j_m': 'j_m:balance'}
+    >>> dict(dbg.storage), dict(dbg.signal_sources)
+    ({'L_a': 'derivative', 'J_r': 'derivative'}, {'i_a': 'SSf', 'w': 'SSf'})
+    """
+    if causality not in ("derivative", "algebraic"):
+        raise StructuralError(
+            f"causality must be 'derivative' or 'algebraic', found {causality!r}")
+    chosen = _select_sensors(bg, sensors)
+    m = _build_model(bg, chosen, unknown_inputs)
+    return _make_dbg(bg, m, causality)
+
+
+def _make_dbg(bg: BondGraph, m: _Model, causality: str) -> DiagnosticBondGraph:
+    ranking = _rank(m, integral=causality == "derivative")
+    mplus, mvars = _mplus(_incidence(m, range(len(m.relations))))
+    unresolved = tuple(v for v in m.variables if v not in ranking.known
+                       and any(v in r.unknowns for r in m.relations))
+    incomplete = tuple(m.relations[ri].id for ri in ranking.pending if ri in mplus
+                       and any(u not in ranking.known for u in m.relations[ri].unknowns))
+    return DiagnosticBondGraph(
+        name=bg.name,
+        bg=bg,
+        sensors=m.sensors,
+        signal_sources=MappingProxyType(dict(m.signal_sources)),
+        known_inputs=m.known_inputs,
+        unknown_inputs=m.unknown_inputs,
+        parameters=m.parameters,
+        variables=tuple(v for v in m.variables if any(v in r.unknowns for r in m.relations)),
+        relations=tuple(m.relations),
+        assignments=tuple(ranking.assignments),
+        residuals=MappingProxyType(_arr_names(m, ranking.residuals)),
+        unresolved=unresolved,
+        incomplete=incomplete,
+        storage=MappingProxyType(_storage_forms(m, ranking)),
+        bicausal=_bicausal(bg, m, ranking),
+        algebraic_loops=tuple(ranking.loops),
+        structural_redundancy=len(mplus) - len(mvars),
+        causality=causality,
+        _model=m,
+    )
+
+
+def causal_paths(
+    dbg: DiagnosticBondGraph, source: str, arr: str, *, max_paths: int = 100
+) -> tuple[tuple[str, ...], ...]:
+    """The causal paths from a fault candidate to an ARR in the diagnostic bond graph.
+
+    Each path starts at the fault's node (a parameter, known input or sensor of the
+    :meth:`DiagnosticBondGraph.signal_graph`), follows the diagnostic causality through
+    the variables it changes, and ends at the ARR's node.
+
+    Parameters
+    ----------
+    dbg : DiagnosticBondGraph
+        The diagnostic bond graph.
+    source : str
+        Fault candidate (parameter, input or sensor name).
+    arr : str
+        ARR name (a key of ``dbg.residuals``).
+    max_paths : int
+        At most this many paths, shortest first.
+
+    Returns
+    -------
+    tuple of tuple of str
+        The paths, each a tuple of node names; empty if the fault does not reach the ARR.
+
+    Raises
+    ------
+    KeyError
+        If ``source`` or ``arr`` is not a node of the signal graph.
+
+    Examples
+    --------
+    >>> from bg_core.examples import load_example
+    >>> dbg = diagnostic_bond_graph(load_example("dc_motor"))
+    >>> causal_paths(dbg, "Ra", "ARR_j_a")
+    (('Ra', 'e[b2]', 'ARR_j_a'),)
+    >>> causal_paths(dbg, "J", "ARR_j_a")
+    ()
+    """
+    g = dbg.signal_graph()
+    for n in (source, arr):
+        if n not in g:
+            raise KeyError(f"{n!r} is not a node of the signal graph of {dbg.name!r}")
+    if g.nodes[arr].get("kind") != "residual":
+        raise KeyError(f"{arr!r} is not an ARR of {dbg.name!r} (ARRs: "
+                       f"{', '.join(dbg.residuals)})")
+    paths: Iterator[list[str]] = nx.shortest_simple_paths(g, source, arr) \
+        if nx.has_path(g, source, arr) else iter(())
+    return tuple(tuple(p) for p in itertools.islice(paths, max_paths))
