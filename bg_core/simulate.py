@@ -420,7 +420,8 @@ def simulate(
         kwargs["jac"] = jac
     wall = time.perf_counter()
     try:
-        sol = solve_ivp(f, (t_start, t_end), x_init, method=method, **kwargs)
+        with np.errstate(all="ignore"):  # overflow is detected and reported below
+            sol = solve_ivp(f, (t_start, t_end), x_init, method=method, **kwargs)
     except _NonFinite as err:
         return SimulationResult(
             e.name, _ro(np.zeros(0)), tuple(s.name for s in e.states), _ro(np.zeros((0, n))),
