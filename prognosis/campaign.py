@@ -37,6 +37,7 @@ existing ones.
 
 from __future__ import annotations
 
+import collections
 import concurrent.futures as cf
 import functools
 import hashlib
@@ -117,6 +118,11 @@ LABEL_COLUMNS: tuple[str, ...] = (
     "seed",
 )
 _RESERVED = frozenset(LABEL_COLUMNS) - {"scenario_id"}
+_LABEL_TYPES = {
+    **dict.fromkeys(LABEL_COLUMNS, pa.string()),
+    **dict.fromkeys(("scenario_id", "monte_carlo", "seed"), pa.int64()),
+    **dict.fromkeys(("severity", "onset", "partner_severity", "load_factor"), pa.float64()),
+}
 _SPEC_FILE = "campaign.json"
 _LOCK_FILE = ".campaign.lock"
 _PART_GLOB = "part-*.parquet"
@@ -851,8 +857,9 @@ def scenarios_frame(scenarios: Iterable[FaultScenario]) -> pd.DataFrame:
     Returns
     -------
     pandas.DataFrame
-        The :data:`LABEL_COLUMNS`, in scenario order; fault columns are missing
-        (None/NaN) for nominal scenarios, partner columns for single faults.
+        The :data:`LABEL_COLUMNS`, in scenario order, with the dtypes of the same
+        columns in :attr:`CampaignResult.frame`; fault columns are missing for nominal
+        scenarios, partner columns for single faults.
 
     Raises
     ------
@@ -861,59 +868,43 @@ def scenarios_frame(scenarios: Iterable[FaultScenario]) -> pd.DataFrame:
     Examples
     --------
     >>> s = FaultScenario(4, (), {}, {}, OperatingPoint(), 0, 99)
-    >>> scenarios_frame([s])[["scenario_id", "fault", "operating_point"]].to_dict("records")
-    [{'scenario_id': 4, 'fault': None, 'operating_point': 'nominal'}]
+    >>> frame = scenarios_frame([s])
+    >>> int(frame.loc[0, "seed"]), bool(pd.isna(frame.loc[0, "fault"])), frame.loc[0, "profile"]
+    (99, True, 'nominal')
     """
-    rows = []
-    for s in scenarios:
-        first = s.faults[0] if s.faults else None
-        second = s.partner
-        op = s.operating_point
-        rows.append(
-            (
-                s.id,
-                None if first is None else first.fault,
-                None if first is None else first.component,
-                None if first is None else first.kind,
-                None if first is None else first.target,
-                math.nan if first is None else first.severity,
-                math.nan if first is None else first.onset,
-                None if second is None else second.fault,
-                None if second is None else second.component,
-                None if second is None else second.kind,
-                None if second is None else second.target,
-                math.nan if second is None else second.severity,
-                op.name,
-                op.load_factor,
-                op.profile,
-                s.monte_carlo,
-                s.seed,
-            )
-        )
-    frame = pd.DataFrame.from_records(rows, columns=list(LABEL_COLUMNS))
-    object_cols = [
-        "fault",
-        "component",
-        "kind",
-        "target",
-        "partner_fault",
-        "partner_component",
-        "partner_kind",
-        "partner_target",
-        "operating_point",
-        "profile",
-    ]
-    frame[object_cols] = frame[object_cols].astype(object)
-    return frame.astype(
-        {
-            "scenario_id": "int64",
-            "severity": "float64",
-            "onset": "float64",
-            "partner_severity": "float64",
-            "load_factor": "float64",
-            "monte_carlo": "int64",
-            "seed": "int64",
-        }
+    return _label_table(list(scenarios)).to_pandas()
+
+
+def _label_table(scenarios: Sequence[FaultScenario]) -> pa.Table:
+    none = FaultInjection("", "", "", math.nan, math.nan)
+    firsts = [s.faults[0] if s.faults else none for s in scenarios]
+    seconds = [s.faults[1] if len(s.faults) > 1 else none for s in scenarios]
+
+    def text(values: Iterable[str | None]) -> list[str | None]:
+        return [v or None for v in values]
+
+    columns = {
+        "scenario_id": [s.id for s in scenarios],
+        "fault": text(f.fault for f in firsts),
+        "component": text(f.component for f in firsts),
+        "kind": text(f.kind for f in firsts),
+        "target": text(f.parameter or f.sensor for f in firsts),
+        "severity": [f.severity for f in firsts],
+        "onset": [f.onset for f in firsts],
+        "partner_fault": text(f.fault for f in seconds),
+        "partner_component": text(f.component for f in seconds),
+        "partner_kind": text(f.kind for f in seconds),
+        "partner_target": text(f.parameter or f.sensor for f in seconds),
+        "partner_severity": [f.severity for f in seconds],
+        "operating_point": [s.operating_point.name for s in scenarios],
+        "load_factor": [float(s.operating_point.load_factor) for s in scenarios],
+        "profile": [s.operating_point.profile for s in scenarios],
+        "monte_carlo": [s.monte_carlo for s in scenarios],
+        "seed": [s.seed for s in scenarios],
+    }
+    return pa.table(
+        [pa.array(columns[name], type=_LABEL_TYPES[name]) for name in LABEL_COLUMNS],
+        names=list(LABEL_COLUMNS),
     )
 
 
@@ -924,11 +915,18 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-def _failed_frame(scenarios: Sequence[FaultScenario], message: str) -> pd.DataFrame:
-    frame = scenarios_frame(scenarios)
-    frame["status"] = STATUS_FAILED
-    frame["message"] = _one_line(message)
-    return frame
+def _with_status(
+    labels: pa.Table, status: Sequence[str] | str, message: Sequence[str] | str
+) -> pa.Table:
+    n = labels.num_rows
+    status = [status] * n if isinstance(status, str) else list(status)
+    message = [_one_line(message)] * n if isinstance(message, str) else list(message)
+    labels = labels.append_column("status", pa.array(status, type=pa.string()))
+    return labels.append_column("message", pa.array(message, type=pa.string()))
+
+
+def _failed_table(scenarios: Sequence[FaultScenario], message: str) -> pa.Table:
+    return _with_status(_label_table(scenarios), STATUS_FAILED, message)
 
 
 def _check_output(out: Any, scenarios: Sequence[FaultScenario]) -> str | None:
@@ -946,7 +944,7 @@ def _check_output(out: Any, scenarios: Sequence[FaultScenario]) -> str | None:
     expected = [s.id for s in scenarios]
     got = list(out["scenario_id"])
     if len(got) != len(set(got)):
-        dup = next(i for i in got if got.count(i) > 1)
+        dup = next(i for i, k in collections.Counter(got).items() if k > 1)
         return f"evaluate_chunk returned scenario_id {dup!r} more than once"
     missing = sorted(set(expected) - set(got))
     if missing:
@@ -963,31 +961,34 @@ def _check_output(out: Any, scenarios: Sequence[FaultScenario]) -> str | None:
 def _run_chunk(
     evaluate_chunk: Callable[[list[FaultScenario]], pd.DataFrame],
     scenarios: Sequence[FaultScenario],
-) -> pd.DataFrame:
-    """Evaluate one chunk where it runs (worker or caller); never raises an Exception."""
+) -> pa.Table:
+    """Evaluate one chunk where it runs (worker or caller) into the rows of its part.
+
+    Never raises an Exception: a failure becomes rows with status "failed".
+    """
     chunk = list(scenarios)
     try:
         out = evaluate_chunk(chunk)
     except (Exception, SystemExit) as err:  # the campaign goes on; the chunk is recorded
-        return _failed_frame(chunk, f"{type(err).__name__}: {err}")
+        return _failed_table(chunk, f"{type(err).__name__}: {err}")
     problem = _check_output(out, chunk)
     if problem is not None:
-        return _failed_frame(chunk, problem)
+        return _failed_table(chunk, problem)
     out = out.set_index("scenario_id").loc[[s.id for s in chunk]].reset_index(drop=True)
-    status = (
-        out.pop("status").astype(object).where(lambda c: c.notna(), STATUS_FAILED).astype(str)
-        if "status" in out.columns
-        else STATUS_OK
-    )
-    message = (
-        out.pop("message").astype(object).where(lambda c: c.notna(), "").astype(str)
-        if "message" in out.columns
-        else ""
-    )
-    labels = scenarios_frame(chunk)
-    labels["status"] = status
-    labels["message"] = message
-    return pd.concat([labels, out], axis=1)
+    status: list[str] | str = STATUS_OK
+    message: list[str] | str = ""
+    if "status" in out.columns:
+        status = [STATUS_FAILED if pd.isna(v) else str(v) for v in out.pop("status")]
+    if "message" in out.columns:
+        message = ["" if pd.isna(v) else str(v) for v in out.pop("message")]
+    try:
+        results = pa.Table.from_pandas(out, preserve_index=False)
+    except (pa.ArrowException, ValueError, TypeError) as err:
+        return _failed_table(chunk, f"results cannot be stored as Parquet: {err}")
+    table = _with_status(_label_table(chunk), status, message)
+    for name in results.column_names:
+        table = table.append_column(name, results.column(name))
+    return table
 
 
 # --------------------------------------------------------------------------- storage
@@ -1010,47 +1011,31 @@ def _tmp_path(final: Path) -> Path:
     return final.with_name(f"{_TMP_PREFIX}{final.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}")
 
 
-def _replace_into(tmp: Path, final: Path) -> None:
+def _replace_into(tmp: Path, final: Path, *, durable_rename: bool) -> None:
+    # The data reach the disk before the rename, so even a power cut cannot leave a
+    # renamed but empty file.  A part's rename is not fsynced (it costs as much again per
+    # chunk): after a power cut the part may be missing, and resuming recomputes it.
     with open(tmp, "rb") as fh:
         os.fsync(fh.fileno())
     os.replace(tmp, final)
-    _fsync_dir(final.parent)
+    if durable_rename:
+        _fsync_dir(final.parent)
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
     tmp = _tmp_path(path)
     try:
         tmp.write_text(text, encoding="utf-8")
-        _replace_into(tmp, path)
+        _replace_into(tmp, path, durable_rename=True)
     finally:
         tmp.unlink(missing_ok=True)
 
 
-_LABEL_TYPES = {
-    name: (
-        pa.int64()
-        if name in ("scenario_id", "monte_carlo", "seed")
-        else pa.float64()
-        if name in ("severity", "onset", "partner_severity", "load_factor")
-        else pa.string()
-    )
-    for name in (*LABEL_COLUMNS, "status", "message")
-}
-
-
-def _to_table(frame: pd.DataFrame) -> pa.Table:
-    # Label columns get fixed types, so that a part whose labels are all null (a chunk
-    # of nominal scenarios) has the same schema as the others.
-    table = pa.Table.from_pandas(frame, preserve_index=False)
-    fields = [pa.field(f.name, _LABEL_TYPES.get(f.name, f.type)) for f in table.schema]
-    return table.cast(pa.schema(fields))
-
-
-def _write_part(path: Path, frame: pd.DataFrame) -> None:
+def _write_part(path: Path, table: pa.Table) -> None:
     tmp = _tmp_path(path)
     try:
-        pq.write_table(_to_table(frame), tmp)
-        _replace_into(tmp, path)
+        pq.write_table(table, tmp)
+        _replace_into(tmp, path, durable_rename=False)
     finally:
         tmp.unlink(missing_ok=True)
 
@@ -1258,7 +1243,7 @@ class _LocalBackend:
         done, _ = cf.wait(futures, return_when=cf.ALL_COMPLETED if every else cf.FIRST_COMPLETED)
         return set(done)
 
-    def result(self, future: Any) -> pd.DataFrame | str:
+    def result(self, future: Any) -> pa.Table | str:
         try:
             return future.result()  # type: ignore[no-any-return]
         except cf.process.BrokenProcessPool as err:
@@ -1320,7 +1305,7 @@ class _DaskBackend:
             done.add(next(self.finished))
         return done
 
-    def result(self, future: Any) -> pd.DataFrame | str:
+    def result(self, future: Any) -> pa.Table | str:
         try:
             return future.result()  # type: ignore[no-any-return]
         except self.distributed.KilledWorker as err:
@@ -1348,7 +1333,7 @@ class _SerialBackend:
     def wait(self, futures: Sequence[Any], *, every: bool = False) -> set[Any]:
         return set(futures)
 
-    def result(self, future: Any) -> pd.DataFrame | str:
+    def result(self, future: Any) -> pa.Table | str:
         return future.result()  # type: ignore[no-any-return]
 
     def close(self) -> None:
@@ -1558,27 +1543,19 @@ def _execute(
             for fut in sorted(done, key=lambda f: pending[f][0]):
                 number, chunk = pending.pop(fut)
                 try:
-                    frame = backend.result(fut)
+                    table = backend.result(fut)
                 except _LostChunk as err:
                     lost = lost or err
                     continue
-                if isinstance(frame, str):
-                    frame = _failed_frame(chunk, frame)
-                _store(out / f"part-{number:05d}.parquet", frame, chunk)
+                if isinstance(table, str):
+                    table = _failed_table(chunk, table)
+                _write_part(out / f"part-{number:05d}.parquet", table)
                 bar.update(len(chunk))
     finally:
         bar.close()
         backend.close()
     if lost is not None:
         raise CampaignError(f"{out}: {lost}") from lost
-
-
-def _store(path: Path, frame: pd.DataFrame, chunk: Sequence[FaultScenario]) -> None:
-    try:
-        _write_part(path, frame)
-    except (pa.ArrowException, ValueError, TypeError) as err:
-        logger.warning("%s: results could not be written (%s); stored as failed", path, err)
-        _write_part(path, _failed_frame(chunk, f"results could not be stored as Parquet: {err}"))
 
 
 # --------------------------------------------------------------------------- reading
@@ -1656,7 +1633,7 @@ def load_campaign_results(out_dir: str | PathLike[str]) -> CampaignResult:
         frame = table.to_pandas(types_mapper={pa.bool_(): pd.BooleanDtype()}.get)
         frame = frame.sort_values("scenario_id", kind="stable").reset_index(drop=True)
     else:
-        frame = _to_table(_failed_frame([], "")).to_pandas()
+        frame = _failed_table([], "").to_pandas()
     status = frame["status"].astype(str)
     n_ok = int((status == STATUS_OK).sum())
     return CampaignResult(

@@ -337,12 +337,7 @@ def test_serial_run_layout_and_results(campaign, reference):
         bad["r1_peak"].isna().all() and frame.loc[frame["status"] == "ok", "r1_peak"].notna().all()
     )
     # labels agree with the scenarios, and values with a direct evaluation
-    pd.testing.assert_frame_equal(
-        frame[list(LABEL_COLUMNS)].astype(object).where(frame[list(LABEL_COLUMNS)].notna(), None),
-        scenarios_frame(campaign.scenarios)
-        .astype(object)
-        .where(scenarios_frame(campaign.scenarios).notna(), None),
-    )
+    pd.testing.assert_frame_equal(frame[list(LABEL_COLUMNS)], scenarios_frame(campaign.scenarios))
     direct = toy_evaluate(campaign.scenarios).sort_values("scenario_id").reset_index(drop=True)
     np.testing.assert_array_equal(frame["noise_draw"], direct["noise_draw"])
 
