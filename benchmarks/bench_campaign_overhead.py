@@ -1,14 +1,15 @@
-"""What the campaign machinery costs per scenario, next to evaluating the chunks directly.
+"""What the campaign machinery costs per scenario, next to the evaluator's own time.
 
 Run: ``python benchmarks/bench_campaign_overhead.py [--scenarios N] [--cost-ms C]``.
 
-The evaluator does no simulation: it spends ``--cost-ms`` of CPU per scenario (a busy
-loop), standing in for the compiled batch engine (0.74 ms per scenario at the limit
-measured in REFERENCES.md I).  The baseline calls it on the same chunks in one process,
-with no storage.  Printed: milliseconds per scenario and the ratio to the baseline for
-building the campaign, serial runs (``workers=0``) at several chunk sizes, and local
-process runs.  The overhead is the difference: chunk pickling, result checks, labels,
-Parquet writes, process start-up.
+The evaluator does no simulation: it spends ``--cost-ms`` per scenario in a busy loop,
+standing in for the compiled batch engine (0.74 ms per scenario at the limit measured in
+REFERENCES.md I), and reports the time it spent in a ``evaluator_s`` column.  For each
+run the script prints the wall time per scenario, the evaluator's own time per scenario
+(summed over workers) and, for runs in this process (``workers=0``), the overhead: wall
+minus evaluator time, i.e. result checks, labels, Arrow conversion and Parquet writes,
+plus reading the results back.  Measuring the evaluator inside the same run keeps the
+overhead figure honest on a machine shared with other jobs.
 """
 
 from __future__ import annotations
@@ -28,15 +29,24 @@ COST_S = 0.0
 
 
 def busy_evaluate(chunk):
-    """Spend COST_S of CPU per scenario; return a few result columns."""
+    """Spend COST_S per scenario; return a few result columns and the time spent."""
     rows = []
     for s in chunk:
-        end = time.perf_counter() + COST_S
-        while time.perf_counter() < end:
+        start = time.perf_counter()
+        while time.perf_counter() < start + COST_S:
             pass
         rng = np.random.default_rng(s.seed)
-        rows.append((s.id, bool(rng.random() < 0.5), float(rng.normal()), float(rng.normal())))
-    return pd.DataFrame(rows, columns=["scenario_id", "r1_alarm", "r1_peak", "r1_rms"])
+        rows.append(
+            (
+                s.id,
+                bool(rng.random() < 0.5),
+                float(rng.normal()),
+                float(rng.normal()),
+                time.perf_counter() - start,
+            )
+        )
+    columns = ["scenario_id", "r1_alarm", "r1_peak", "r1_rms", "evaluator_s"]
+    return pd.DataFrame(rows, columns=columns)
 
 
 class BusyEvaluator:
@@ -83,21 +93,14 @@ def main() -> None:
     t = time.perf_counter()
     campaign = make_campaign(args.scenarios)
     build_s = time.perf_counter() - t
-    scenarios = list(campaign.scenarios)
-    n = len(scenarios)
-
-    t = time.perf_counter()
-    for i in range(0, n, 256):
-        evaluator(scenarios[i : i + 256])
-    base = (time.perf_counter() - t) / n
+    n = len(campaign.scenarios)
 
     print(
         f"{n} scenarios, {len(campaign.spec['parameters'])} parameters, "
-        f"evaluator cost {args.cost_ms:.2f} ms/scenario"
+        f"evaluator cost {args.cost_ms:.2f} ms/scenario; times in ms per scenario"
     )
-    print(f"{'step':<34}{'ms/scenario':>12}{'x baseline':>12}")
-    print(f"{'baseline: direct, chunks of 256':<34}{base * 1e3:>12.3f}{1.0:>12.2f}")
-    print(f"{'build_campaign':<34}{build_s / n * 1e3:>12.3f}{build_s / n / base:>12.2f}")
+    print(f"build_campaign: {build_s / n * 1e3:.3f}")
+    print(f"{'run':<30}{'wall':>9}{'evaluator':>11}{'overhead':>10}{'overhead %':>12}")
     runs = [(0, 16), (0, 64), (0, 256), (1, 256), (2, 256)]
     for workers, chunk in runs:
         with tempfile.TemporaryDirectory() as d:
@@ -105,10 +108,18 @@ def main() -> None:
             result = run_campaign(
                 campaign, evaluator, d, chunk_size=chunk, workers=workers, progress=False
             )
-            per = (time.perf_counter() - t) / n
+            wall = (time.perf_counter() - t) / n
         assert result.complete and result.n_ok == n
-        label = f"run_campaign workers={workers} chunk={chunk}"
-        print(f"{label:<34}{per * 1e3:>12.3f}{per / base:>12.2f}")
+        inside = float(result.frame["evaluator_s"].sum()) / n
+        label = f"workers={workers} chunk_size={chunk}"
+        if workers == 0:
+            over = wall - inside
+            print(
+                f"{label:<30}{wall * 1e3:>9.3f}{inside * 1e3:>11.3f}{over * 1e3:>10.3f}"
+                f"{over / inside * 100:>11.1f}%"
+            )
+        else:
+            print(f"{label:<30}{wall * 1e3:>9.3f}{inside * 1e3:>11.3f}{'':>10}{'':>12}")
 
 
 if __name__ == "__main__":
