@@ -23,8 +23,8 @@ On disk
 
     out_dir/
       campaign.json        {"format", "format_version", "spec", "evaluator", "spec_sha256"}
-      part-00000.parquet   one finished chunk: scenario labels, evaluator columns,
-      part-00001.parquet   status, message; one row per scenario
+      part-00000.parquet   one finished chunk, one row per scenario: LABEL_COLUMNS,
+      part-00001.parquet   status, message, then the evaluator's columns
       ...
       .campaign.lock       while a run is in progress (process id and host)
 
@@ -1070,28 +1070,20 @@ def _read_spec_file(out: Path) -> dict[str, Any]:
     return data
 
 
-def _first_difference(old: Any, new: Any, path: str = "") -> str | None:
-    if isinstance(old, dict) and isinstance(new, dict):
-        for key in sorted(set(old) | set(new)):
-            where = f"{path}.{key}" if path else str(key)
-            if key not in old or key not in new:
-                return where
-            found = _first_difference(old[key], new[key], where)
-            if found is not None:
-                return found
-        return None
-    return None if old == new else (path or "<root>")
-
-
 _ABSENT = object()
 
 
-def _lookup(data: Any, dotted: str) -> Any:
-    for key in dotted.split("."):
-        if not isinstance(data, dict) or key not in data:
-            return _ABSENT
-        data = data[key]
-    return data
+def _first_difference(old: Any, new: Any) -> tuple[tuple[str, ...], Any, Any] | None:
+    """The first key path (sorted order) where two JSON structures differ, and both values."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        for key in sorted(set(old) | set(new)):
+            if key not in old or key not in new:
+                return (key,), old.get(key, _ABSENT), new.get(key, _ABSENT)
+            found = _first_difference(old[key], new[key])
+            if found is not None:
+                return (key, *found[0]), found[1], found[2]
+        return None
+    return None if old == new else ((), old, new)
 
 
 def _short(value: Any) -> str:
@@ -1165,14 +1157,13 @@ def _prepare_directory(out: Path, record: dict[str, Any], *, overwrite: bool) ->
         if same and not overwrite:
             return
         if not same and not overwrite:
-            where = (
-                _first_difference(old.get("spec"), record["spec"], "spec")
-                or _first_difference(old.get("evaluator"), record["evaluator"], "evaluator")
-                or "spec"
-            )
+            keys, there, here = _first_difference(
+                {"spec": old.get("spec"), "evaluator": old.get("evaluator", {})},
+                {"spec": record["spec"], "evaluator": record["evaluator"]},
+            ) or ((), None, None)
             raise CampaignError(
-                f"{spec_path}: holds a different campaign ({where} is "
-                f"{_short(_lookup(old, where))} there, {_short(_lookup(record, where))} here); "
+                f"{spec_path}: holds a different campaign ({'.'.join(keys)} is "
+                f"{_short(there)} there, {_short(here)} here); "
                 f"use another out_dir or overwrite=True"
             )
     else:

@@ -73,7 +73,7 @@ SENSORS = ("i_s", "w_m")
 N_SCENARIOS = 2 * (2 + 3 * 2 * 2)  # two operating points x (nominal + 3 faults x 2 levels) x 2 MC
 
 
-def make_campaign(seed: int = 11, **kwargs) -> Campaign:
+def make_campaign(seed: int = 11, parameters=PARAMETERS, **kwargs) -> Campaign:
     options = dict(
         n_monte_carlo=2,
         severities_per_fault=2,
@@ -82,7 +82,7 @@ def make_campaign(seed: int = 11, **kwargs) -> Campaign:
         seed=seed,
     )
     options.update(kwargs)
-    return build_campaign(PARAMETERS, SENSORS, CATALOGUE, **options)
+    return build_campaign(parameters, SENSORS, CATALOGUE, **options)
 
 
 @pytest.fixture(scope="module")
@@ -532,6 +532,12 @@ def test_a_different_spec_in_an_existing_directory(campaign, reference, tmp_path
         run_campaign(
             campaign, toy_evaluate, out, workers=0, progress=False, evaluator={"t_end": 5.0}
         )
+    looser = dict(PARAMETERS, **{"motor.Rs": Parameter("motor.Rs", 1.52, "ohm", "stator", 0.03)})
+    with pytest.raises(
+        CampaignError,
+        match=r"\(spec\.parameters\.motor\.Rs\.tolerance is 0\.02 there, 0\.03 here\)",
+    ):
+        run_campaign(make_campaign(parameters=looser), toy_evaluate, out, workers=0, progress=False)
     (out / "notes.txt").write_text("kept")
     replaced = run_campaign(
         other, toy_evaluate, out, chunk_size=50, workers=0, progress=False, overwrite=True
