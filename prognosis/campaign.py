@@ -71,6 +71,8 @@ from prognosis.catalogue import (
 from prognosis.exceptions import CampaignError
 
 if TYPE_CHECKING:
+    from distributed import Client
+
     from bg_core.types import Parameter
 
 __all__ = [
@@ -825,7 +827,7 @@ def campaign_from_spec(spec: Mapping[str, Any]) -> Campaign:
             for level in range(n_sev):
                 for t0 in onsets:
                     cells.append((injections(names, level, t0), op))
-    scenarios = []
+    scenarios: list[FaultScenario] = []
     for faults, op in cells:
         for k in range(n_mc):
             i = len(scenarios)
@@ -1101,7 +1103,7 @@ class _Lock:
         self.held = False
 
     def __enter__(self) -> _Lock:
-        me = {"pid": os.getpid(), "host": socket.gethostname()}
+        me: dict[str, Any] = {"pid": os.getpid(), "host": socket.gethostname()}
         for _attempt in range(2):
             try:
                 fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
@@ -1338,7 +1340,7 @@ def run_campaign(
     *,
     chunk_size: int = 64,
     workers: int | None = None,
-    scheduler: Any = None,
+    scheduler: str | Client | None = None,
     progress: bool = True,
     overwrite: bool = False,
     evaluator: Mapping[str, Any] | None = None,

@@ -551,7 +551,7 @@ def catalogue_from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> F
         faults=faults,
         name=meta.get("name", ""),
         description=meta.get("description", ""),
-        horizon_hours=float(horizon) if _is_number(horizon) else horizon,
+        horizon_hours=float(horizon) if _is_number(horizon) else horizon,  # type: ignore[arg-type]
         notes=tuple(notes),
         source=source,
     )
