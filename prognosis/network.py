@@ -23,6 +23,7 @@ parents by name (pgmpy's estimators do the same).
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import re
@@ -36,6 +37,7 @@ from typing import Any, Literal, TypeVar
 import networkx as nx
 import numpy as np
 import pandas as pd
+import pyparsing as pp
 
 from prognosis.exceptions import InferenceError, NetworkSpecificationError
 
@@ -200,7 +202,7 @@ class TableCPD:
             j = int(bad[0])
             raise NetworkSpecificationError(
                 f"CPD of node '{self.node}': column {j} "
-                f"({self._configuration_text(j)}) sums to {sums[j]!r}; expected 1"
+                f"({self._configuration_text(j)}) sums to {float(sums[j]):.12g}; expected 1"
             )
         object.__setattr__(self, "values", _readonly(values))
 
@@ -217,8 +219,9 @@ class TableCPD:
         )
 
     def __hash__(self) -> int:
-        return hash((self.node, self.states, self.parents, self.parent_states,
-                     self.values.tobytes()))
+        return hash(
+            (self.node, self.states, self.parents, self.parent_states, self.values.tobytes())
+        )
 
     def __repr__(self) -> str:
         given = f" | {', '.join(self.parents)}" if self.parents else ""
@@ -230,7 +233,7 @@ class TableCPD:
             return "no parents"
         index = np.unravel_index(column, tuple(len(ps) for ps in self.parent_states))
         return ", ".join(
-            f"{p}={ps[i]}" for p, ps, i in zip(self.parents, self.parent_states, index)
+            f"{p}={ps[i]}" for p, ps, i in zip(self.parents, self.parent_states, index, strict=True)
         )
 
     def column_index(self, assignment: Mapping[str, str]) -> int:
@@ -259,7 +262,7 @@ class TableCPD:
         2
         """
         index = []
-        for parent, states in zip(self.parents, self.parent_states):
+        for parent, states in zip(self.parents, self.parent_states, strict=True):
             if parent not in assignment:
                 raise NetworkSpecificationError(
                     f"CPD of node '{self.node}': no state given for parent '{parent}'"
@@ -299,7 +302,7 @@ class TableCPD:
         {'ok': 0.9, 'faulty': 0.1}
         """
         j = self.column_index(assignment or {})
-        return {s: float(p) for s, p in zip(self.states, self.values[:, j])}
+        return {s: float(p) for s, p in zip(self.states, self.values[:, j], strict=True)}
 
     def to_frame(self) -> pd.DataFrame:
         """The table in long form.
@@ -321,7 +324,9 @@ class TableCPD:
         shape = tuple(len(ps) for ps in self.parent_states)
         for j in range(self.values.shape[1]):
             index = np.unravel_index(j, shape) if shape else ()
-            config = {p: ps[i] for p, ps, i in zip(self.parents, self.parent_states, index)}
+            config = {
+                p: ps[i] for p, ps, i in zip(self.parents, self.parent_states, index, strict=True)
+            }
             for k, state in enumerate(self.states):
                 rows.append({**config, "state": state, "probability": float(self.values[k, j])})
         return pd.DataFrame(rows, columns=[*self.parents, "state", "probability"])
@@ -345,8 +350,9 @@ def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
     Returns
     -------
     networkx.DiGraph
-        A frozen copy whose nodes carry ``layer`` and ``states`` (a tuple), nodes in
-        lexicographic topological order.
+        A frozen copy whose nodes carry ``layer`` and ``states`` (a tuple); nodes in
+        layer order: components by name, variables in lexicographic topological order,
+        residuals by name.
 
     Raises
     ------
@@ -389,7 +395,7 @@ def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
         text = " -> ".join([str(u) for u, _ in cycle] + [str(cycle[0][0])])
         raise NetworkSpecificationError(f"network structure has a cycle: {text}; expected a DAG")
 
-    out = nx.DiGraph()
+    checked: dict[str, tuple[str, tuple[str, ...]]] = {}
     for node in nx.lexicographical_topological_sort(dag):
         attrs = dag.nodes[node]
         layer = attrs.get("layer")
@@ -407,7 +413,10 @@ def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
             raise NetworkSpecificationError(
                 f"{layer} '{node}': states {states} lack the nominal state '{nominal}'"
             )
-        out.add_node(node, layer=layer, states=states)
+        checked[node] = (layer, states)
+    out = nx.DiGraph()
+    for node in _node_order(dag, {n: layer for n, (layer, _) in checked.items()}):
+        out.add_node(node, layer=checked[node][0], states=checked[node][1])
     for u, v in sorted(dag.edges):
         out.add_edge(u, v)
     for node in out.nodes:
@@ -427,6 +436,23 @@ def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
                 f"variable '{node}' has no parent; expected a component or variable parent"
             )
     return nx.freeze(out)
+
+
+_LAYER_RANK = {"component": 0, "variable": 1, "residual": 2}
+
+
+def _node_order(graph: nx.DiGraph, layers: Mapping[str, str | None]) -> list[str]:
+    topological = list(nx.lexicographical_topological_sort(graph))
+    if any(layers.get(n) is None for n in topological):
+        return topological
+    position = {n: i for i, n in enumerate(topological)}
+
+    def key(node: str) -> tuple[int, Any]:
+        layer = str(layers[node])
+        # Components are roots and residuals leaves, so this is still topological.
+        return (_LAYER_RANK[layer], position[node] if layer == "variable" else node)
+
+    return sorted(topological, key=key)
 
 
 def _check_states(node: str, states: Any) -> tuple[str, ...]:
@@ -548,7 +574,9 @@ class PrognosisNetwork:
     name : str
         Network name (written into BIF/XMLBIF files).
     nodes : tuple of str
-        All nodes, in lexicographic topological order.
+        All nodes, in a topological order: with layers, components by name, then
+        variables (lexicographic topological order), then residuals by name; without
+        layers, lexicographic topological order.
     states : Mapping[str, tuple of str]
         States of each node.
     parents : Mapping[str, tuple of str]
@@ -588,8 +616,13 @@ class PrognosisNetwork:
         "_index",
     )
 
-    def __init__(self, model: DiscreteBayesianNetwork, layers: Mapping[str, str | None],
-                 *, _token: object = None) -> None:
+    def __init__(
+        self,
+        model: DiscreteBayesianNetwork,
+        layers: Mapping[str, str | None],
+        *,
+        _token: object = None,
+    ) -> None:
         if _token is not _CONSTRUCT:
             raise TypeError(
                 "PrognosisNetwork is built by build_prognosis_network(), "
@@ -599,7 +632,7 @@ class PrognosisNetwork:
         graph = nx.DiGraph()
         graph.add_nodes_from(model.nodes)
         graph.add_edges_from(model.edges)
-        nodes = tuple(nx.lexicographical_topological_sort(graph))
+        nodes = tuple(_node_order(graph, layers))
         cpds: dict[str, TableCPD] = {}
         for node in nodes:
             cpd = model.get_cpds(node)
@@ -695,10 +728,10 @@ class PrognosisNetwork:
 
         Examples
         --------
-        >>> _demo_network().check_node("R9")
+        >>> _demo_network().check_node("R9")  # doctest: +ELLIPSIS
         Traceback (most recent call last):
         ...
-        prognosis.exceptions.NetworkSpecificationError: unknown node 'R9'; expected one of the network's 2 nodes (stator, R1)
+        prognosis.exceptions.NetworkSpecificationError: unknown node 'R9'; expected one of ...
         """
         if node not in self._index:
             shown = ", ".join(self.nodes[:8]) + (", ..." if len(self.nodes) > 8 else "")
@@ -933,7 +966,7 @@ def build_prognosis_network(
                 f"CPD of node '{node}': parents {cpd.parents}; expected "
                 f"{tuple(sorted(expected_parents))} (structure)"
             )
-        for parent, pstates in zip(cpd.parents, cpd.parent_states):
+        for parent, pstates in zip(cpd.parents, cpd.parent_states, strict=True):
             if pstates != structure.nodes[parent]["states"]:
                 raise NetworkSpecificationError(
                     f"CPD of node '{node}': parent '{parent}' states {pstates}; expected "
@@ -949,7 +982,7 @@ def build_prognosis_network(
 
 def _to_pgmpy_cpd(cpd: TableCPD) -> TabularCPD:
     state_names = {cpd.node: list(cpd.states)}
-    state_names.update({p: list(s) for p, s in zip(cpd.parents, cpd.parent_states)})
+    state_names.update({p: list(s) for p, s in zip(cpd.parents, cpd.parent_states, strict=True)})
     return TabularCPD(
         cpd.node,
         len(cpd.states),
@@ -1321,12 +1354,12 @@ def _read_model(path: Path, text: str, fmt: str) -> DiscreteBayesianNetwork:
     try:
         if fmt == "bif":
             try:
-                reader = BIFReader(string=text, include_properties=True)
+                reader = _BIFReader(string=text, include_properties=True)
                 return reader.get_model()
             except ValueError:
                 # A foreign property without exactly one "=" breaks pgmpy's property
                 # parser; the properties are optional, so read the file without them.
-                return BIFReader(string=text, include_properties=False).get_model()
+                return _BIFReader(string=text, include_properties=False).get_model()
         return XMLBIFReader(string=_strip_foreign_xml_properties(text)).get_model()
     except NetworkSpecificationError:
         raise
@@ -1334,6 +1367,60 @@ def _read_model(path: Path, text: str, fmt: str) -> DiscreteBayesianNetwork:
         raise NetworkSpecificationError(
             f"network file '{path}' is not a valid {fmt.upper()} file: {_one_line(err)}"
         ) from err
+
+
+@functools.cache
+def _bif_grammar() -> tuple[tuple[Any, Any, Any], tuple[Any, Any]]:
+    # The grammar of pgmpy 1.1.2's BIFReader.get_variable_grammar and
+    # get_probability_grammar, with one change: its two words built from
+    # `pyparsing.unicode.alphanums` (a set of ~130,000 characters that pyparsing
+    # collapses into ranges every time, 2-3 s per file read) are the equivalent regular
+    # expression `[\w.-]+` here, and the grammar is built once per process.
+    word = pp.Regex(r"[\w.\-]+")
+    name_expr = (
+        pp.Suppress("variable")
+        + pp.Regex(r"[^{]+").set_parse_action(lambda t: t[0].strip())
+        + pp.Suppress("{")
+    )
+    state_value = pp.Regex(r"[^,};]+").set_parse_action(lambda t: t[0].strip())
+    variable_state_expr = (
+        pp.Suppress("type")
+        + pp.Suppress(word)
+        + pp.Suppress("[")
+        + pp.Suppress(pp.Word(pp.nums))
+        + pp.Suppress("]")
+        + pp.Suppress("{")
+        + pp.Group(state_value + pp.ZeroOrMore(pp.Suppress(",") + state_value))
+        + pp.Suppress("}")
+        + pp.Suppress(";")
+    )
+    property_expr = pp.Suppress("property") + pp.CharsNotIn(";") + pp.Suppress(";")
+
+    word_expr = word + pp.Suppress(pp.Optional("|")) + pp.Suppress(pp.Optional(","))
+    num_expr = pp.Word(pp.nums + "-" + "+" + "e" + "E" + ".") + pp.Suppress(pp.Optional(","))
+    probability_expr = (
+        pp.Suppress("probability") + pp.Suppress("(") + pp.OneOrMore(word_expr) + pp.Suppress(")")
+    )
+    row_state = pp.Regex(r"[^,)]+").set_parse_action(lambda t: t[0].strip())
+    optional_expr = (
+        pp.Suppress("(")
+        + row_state
+        + pp.ZeroOrMore(pp.Suppress(",") + row_state)
+        + pp.Suppress(")")
+    )
+    attributes = optional_expr | pp.Suppress("table") | pp.Suppress("default")
+    cpd_expr = attributes + pp.OneOrMore(num_expr)
+    return (name_expr, variable_state_expr, property_expr), (probability_expr, cpd_expr)
+
+
+class _BIFReader(BIFReader):
+    """pgmpy's BIFReader with a grammar built once (see :func:`_bif_grammar`)."""
+
+    def get_variable_grammar(self) -> tuple[Any, Any, Any]:
+        return _bif_grammar()[0]
+
+    def get_probability_grammar(self) -> tuple[Any, Any]:
+        return _bif_grammar()[1]
 
 
 _XML_PROPERTY = re.compile(r"<PROPERTY>(.*?)</PROPERTY>", re.DOTALL | re.IGNORECASE)
@@ -1374,7 +1461,9 @@ def _check_loaded_layers(
 ) -> None:
     graph = nx.DiGraph()
     for node in model.nodes:
-        graph.add_node(node, layer=layers[node], states=tuple(model.get_cpds(node).state_names[node]))
+        graph.add_node(
+            node, layer=layers[node], states=tuple(model.get_cpds(node).state_names[node])
+        )
     graph.add_edges_from(model.edges)
     try:
         validate_structure(graph)
@@ -1397,8 +1486,9 @@ def _virtual_cpds(
         values = np.asarray(likelihood, dtype=float)
         values = values / values.max()  # pgmpy wants likelihoods in [0, 1]
         cpds.append(
-            TabularCPD(node, len(values), values.reshape(-1, 1),
-                       state_names={node: list(net.states[node])})
+            TabularCPD(
+                node, len(values), values.reshape(-1, 1), state_names={node: list(net.states[node])}
+            )
         )
     return cpds
 
@@ -1429,9 +1519,7 @@ def _run_ve(
         )
     values = np.asarray(factor.values, dtype=float)
     if not np.all(np.isfinite(values)) or values.sum() <= 0:
-        raise InferenceError(
-            f"evidence {dict(evidence)} has probability zero under the network"
-        )
+        raise InferenceError(f"evidence {dict(evidence)} has probability zero under the network")
     order = [list(factor.variables).index(v) for v in variables]
     return np.transpose(values, order)
 
