@@ -1463,7 +1463,12 @@ def run_campaign(
     except (TypeError, ValueError) as err:
         raise CampaignError(f"run_campaign: evaluator must be JSON-able ({err})") from err
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise CampaignError(
+            f"{out}: cannot create the campaign directory ({err.strerror or err})"
+        ) from err
     n = len(campaign.scenarios)
     with _Lock(out):
         _prepare_directory(out, record, overwrite=overwrite)

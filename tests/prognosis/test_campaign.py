@@ -550,6 +550,8 @@ def test_directory_that_is_not_a_campaign(campaign, tmp_path):
     (tmp_path / "data.csv").write_text("x")
     with pytest.raises(CampaignError, match=r"directory holds 'data\.csv' but no campaign\.json"):
         run_campaign(campaign, toy_evaluate, tmp_path, workers=0, progress=False)
+    with pytest.raises(CampaignError, match=r"data\.csv: cannot create the campaign directory"):
+        run_campaign(campaign, toy_evaluate, tmp_path / "data.csv", workers=0, progress=False)
 
 
 def test_duplicated_or_foreign_rows_are_detected(campaign, tmp_path):
