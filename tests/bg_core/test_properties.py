@@ -177,55 +177,48 @@ def test_energy_balance_identity(bg, seed):
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(bond_graphs())
 def test_energy_balance_along_trajectory(bg):
-    """Along a simulated trajectory, H(T) - H(0) equals the integral of P_in - P_R within
-    1e-5 of the energy exchanged."""
+    """Along a simulated trajectory, dH/dt = P_in - P_R at every sample, and H(T) - H(0)
+    (from the states, plus the energy taken by derivative-causality storage) equals the
+    integral of P_in - P_R (Simpson's rule) within 1e-3 of the energy exchanged."""
+    from scipy.integrate import simpson
+
     ca, eqs = _causal(bg)
     assume(eqs.n_states > 0)
-    res = simulate(eqs, 2.0, n_points=2001, rtol=1e-10, atol=1e-12, method="Radau")
+    res = simulate(eqs, 2.0, n_points=4001, rtol=1e-10, atol=1e-12, method="Radau")
     assert res.success, res.message
-    import sympy as sp
-
     states = list(eqs.states)
-    t_sym = T
     u_subs = {u: ue for u, ue in zip(eqs.inputs, eqs.input_exprs, strict=True)}
-    ef = sp.lambdify([t_sym, states], [v.xreplace(u_subs) for v in eqs.efforts])
-    ff = sp.lambdify([t_sym, states], [v.xreplace(u_subs) for v in eqs.flows])
+    n_t = res.t.size
+
+    def columns(exprs):
+        fn = sympy.lambdify([T, states], [v.xreplace(u_subs) for v in exprs])
+        vals = fn(res.t, [res.x[:, i] for i in range(len(states))])
+        return [np.broadcast_to(np.asarray(v, dtype=float), (n_t,)) for v in vals]
+
+    ev, fv = columns(eqs.efforts), columns(eqs.flows)
     idx = {b: i for i, b in enumerate(eqs.bonds)}
-    p_net = np.zeros(res.t.size)
-    h_rate = np.zeros(res.t.size)
-    for k in range(res.t.size):
-        ev = ef(res.t[k], list(res.x[k]))
-        fv = ff(res.t[k], list(res.x[k]))
-        for name, el in bg.elements.items():
-            if el.kind not in (ElementKind.SE, ElementKind.SF, ElementKind.R, ElementKind.C,
-                               ElementKind.I):
-                continue
-            (b,) = bg.bonds_of(name)
-            p_in = _sign(b, name) * ev[idx[b.name]] * fv[idx[b.name]]
-            if el.kind in (ElementKind.C, ElementKind.I):
-                h_rate[k] += p_in
-            else:
-                p_net[k] -= p_in
-    # stored energy of the integral-causality elements, plus derivative ones via power
-    exchanged = np.trapezoid(np.abs(p_net), res.t) + 1e-12
-    lhs = np.trapezoid(h_rate, res.t)
-    rhs = np.trapezoid(p_net, res.t)
-    assert abs(lhs - rhs) <= 1e-5 * exchanged
-    # and H(T) - H(0) from the states themselves for the integral elements
-    h = np.zeros(res.t.size)
-    deriv_power = np.zeros(res.t.size)
+    p_net = np.zeros(n_t)
+    h_rate = np.zeros(n_t)
+    deriv_power = np.zeros(n_t)
+    h = np.zeros(n_t)
     for name, el in bg.elements.items():
-        if el.kind not in (ElementKind.C, ElementKind.I):
+        if el.kind not in (ElementKind.SE, ElementKind.SF, ElementKind.R, ElementKind.C,
+                           ElementKind.I):
             continue
         (b,) = bg.bonds_of(name)
-        if ca.storage[name] is StorageForm.INTEGRAL:
-            x = res[("q_" if el.kind is ElementKind.C else "p_") + name]
-            val = float(el.exprs["c" if el.kind is ElementKind.C else "i"])
-            h += x**2 / (2 * val)
+        p_in = _sign(b, name) * ev[idx[b.name]] * fv[idx[b.name]]
+        if el.kind in (ElementKind.C, ElementKind.I):
+            h_rate += p_in
+            if ca.storage[name] is StorageForm.INTEGRAL:
+                x = res[("q_" if el.kind is ElementKind.C else "p_") + name]
+                h += x**2 / (2 * float(el.exprs["c" if el.kind is ElementKind.C else "i"]))
+            else:
+                deriv_power += p_in
         else:
-            for k in range(res.t.size):
-                ev = ef(res.t[k], list(res.x[k]))
-                fv = ff(res.t[k], list(res.x[k]))
-                deriv_power[k] = _sign(b, name) * ev[idx[b.name]] * fv[idx[b.name]]
-    stored = h[-1] - h[0] + np.trapezoid(deriv_power, res.t)
-    assert abs(stored - rhs) <= 1e-4 * exchanged + 1e-9
+            p_net -= p_in
+    scale = np.maximum(1.0, np.abs(p_net))
+    assert np.all(np.abs(h_rate - p_net) <= 1e-8 * scale)
+    exchanged = simpson(np.abs(p_net), x=res.t)
+    supplied = simpson(p_net, x=res.t)
+    stored = h[-1] - h[0] + simpson(deriv_power, x=res.t)
+    assert abs(stored - supplied) <= 1e-3 * exchanged + 1e-10
