@@ -1,0 +1,668 @@
+"""Learning a :class:`~prognosis.network.PrognosisNetwork` from campaign statistics.
+
+The campaign gives a tidy table: one row per simulated scenario, one column per node
+of the fault-propagation structure, values being state names (component ``ok`` /
+``faulty``, variable ``low`` / ``normal`` / ``high``, residual ``0`` / ``1``).  From it:
+
+- **component priors** come from failure rates, not from the campaign (whose fault
+  frequencies are a design choice): ``P(faulty within T) = 1 - exp(-lambda T)``, with
+  ``lambda`` in failures per 1e6 operating hours;
+- **variable and residual CPDs** are full tables estimated with a BDeu or Dirichlet
+  prior (:func:`prognosis.network.fit_tabular_cpds`), never by raw maximum likelihood;
+- for residuals with large parent sets, a **noisy-OR with leak** per residual,
+  ``P(R = 1 | pa) = 1 - (1 - leak) * prod_{abnormal parents} (1 - p_parent,state)``,
+  fitted by EM over all rows and expanded to a full table (:func:`fit_noisy_or`,
+  :func:`noisy_or_cpd`); or a *hybrid*: a Dirichlet table whose prior mean is the
+  noisy-OR fit, so parent configurations the campaign never ran fall back to the
+  noisy-OR extrapolation instead of a uniform column.
+
+This module does not import pgmpy; the estimator calls live in
+:mod:`prognosis.network`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Literal
+
+import networkx as nx
+import numpy as np
+import pandas as pd
+
+from prognosis.exceptions import NetworkSpecificationError
+from prognosis.network import (
+    NOMINAL_STATES,
+    PrognosisNetwork,
+    TableCPD,
+    build_prognosis_network,
+    check_campaign_data,
+    fit_tabular_cpds,
+    validate_structure,
+)
+
+__all__ = [
+    "RATE_UNIT_HOURS",
+    "failure_probability",
+    "component_prior_cpds",
+    "NoisyOrFit",
+    "fit_noisy_or",
+    "noisy_or_cpd",
+    "learn_network",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Failure rates are given per this many operating hours.
+RATE_UNIT_HOURS: float = 1e6
+
+ResidualModel = Literal["table", "noisy-or", "hybrid"]
+_RESIDUAL_MODELS = ("table", "noisy-or", "hybrid")
+
+
+# ---------------------------------------------------------------------------------------
+# Component priors from failure rates
+# ---------------------------------------------------------------------------------------
+
+
+def failure_probability(rate: float, horizon_hours: float) -> float:
+    """Probability of at least one failure within a horizon, for a constant rate.
+
+    Parameters
+    ----------
+    rate : float
+        Failure rate ``lambda`` in failures per 1e6 operating hours (>= 0).
+    horizon_hours : float
+        Horizon ``T`` in operating hours (> 0).
+
+    Returns
+    -------
+    float
+        ``1 - exp(-lambda * T / 1e6)``, computed as ``-expm1(...)`` for accuracy at
+        small rates.
+
+    Raises
+    ------
+    NetworkSpecificationError
+        If the rate is negative or not finite, or the horizon is not positive.
+
+    Examples
+    --------
+    >>> round(failure_probability(2.0, 8760.0), 8)
+    0.01736742
+    >>> failure_probability(1.0, 1e6) == 1 - math.exp(-1)
+    True
+
+    References
+    ----------
+    .. [1] EN 50126-1:2017, *Railway applications - The specification and demonstration
+       of reliability, availability, maintainability and safety (RAMS)*, constant
+       failure rate model.
+    """
+    rate = float(rate)
+    horizon = float(horizon_hours)
+    if not math.isfinite(rate) or rate < 0:
+        raise NetworkSpecificationError(
+            f"failure rate {rate!r}: expected a finite number >= 0 (failures per 1e6 hours)"
+        )
+    if not math.isfinite(horizon) or horizon <= 0:
+        raise NetworkSpecificationError(
+            f"horizon {horizon_hours!r}: expected a positive number of operating hours"
+        )
+    return float(-math.expm1(-rate * horizon / RATE_UNIT_HOURS))
+
+
+def component_prior_cpds(
+    structure: nx.DiGraph,
+    failure_rates: Mapping[str, float],
+    horizon_hours: float,
+) -> dict[str, TableCPD]:
+    """Root CPDs of the components from their failure rates.
+
+    Parameters
+    ----------
+    structure : networkx.DiGraph
+        A structure accepted by :func:`prognosis.network.validate_structure`.
+    failure_rates : Mapping[str, float]
+        Failure rate of every component, failures per 1e6 operating hours (the sum over
+        the component's fault modes).
+    horizon_hours : float
+        Horizon ``T`` in operating hours.
+
+    Returns
+    -------
+    dict of str to TableCPD
+        Per component, ``P(ok) = exp(-lambda T)`` and ``P(faulty) = 1 - exp(-lambda T)``.
+
+    Raises
+    ------
+    NetworkSpecificationError
+        If a component has no rate, a rate names no component, a component does not have
+        exactly two states (``ok`` and one fault state), or a rate or the horizon is
+        invalid.
+
+    Examples
+    --------
+    >>> import networkx as nx
+    >>> g = nx.DiGraph([("bearing", "R1")])
+    >>> nx.set_node_attributes(g, {"bearing": "component", "R1": "residual"}, "layer")
+    >>> cpd = component_prior_cpds(g, {"bearing": 1.0}, 1e6)["bearing"]
+    >>> round(cpd.column()["faulty"], 6)
+    0.632121
+
+    References
+    ----------
+    .. [1] REFERENCES.md, sections C.1 (item 4) and E.2 (priors from failure rates).
+    """
+    structure = validate_structure(structure)
+    components = [n for n in structure.nodes if structure.nodes[n]["layer"] == "component"]
+    unknown = sorted(set(failure_rates) - set(components))
+    if unknown:
+        raise NetworkSpecificationError(
+            f"failure rate given for '{unknown[0]}', which is not a component of the structure"
+        )
+    cpds: dict[str, TableCPD] = {}
+    for component in components:
+        if component not in failure_rates:
+            raise NetworkSpecificationError(
+                f"component '{component}' has no failure rate; expected one per component"
+            )
+        states = structure.nodes[component]["states"]
+        if len(states) != 2:
+            raise NetworkSpecificationError(
+                f"component '{component}': a failure-rate prior needs two states ('ok' and a "
+                f"fault state), found {states}"
+            )
+        p_fault = failure_probability(failure_rates[component], horizon_hours)
+        nominal = NOMINAL_STATES["component"]
+        values = [1.0 - p_fault if s == nominal else p_fault for s in states]
+        cpds[component] = TableCPD(component, states, values)
+    return cpds
+
+
+# ---------------------------------------------------------------------------------------
+# Noisy-OR with leak
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class NoisyOrFit:
+    """Parameters of a noisy-OR-with-leak residual, fitted by :func:`fit_noisy_or`.
+
+    Attributes
+    ----------
+    residual : str
+        The residual node.
+    alarm_state : str
+        The residual's alarm state (its one non-nominal state).
+    parents : tuple of str
+        Parents, sorted by name.
+    leak : float
+        ``P(alarm | every parent nominal)``: the false-alarm rate.
+    links : tuple of ((str, str), float)
+        ``((parent, abnormal state), p)``: probability that this parent state alone
+        raises the alarm (the detection rate net of the leak), in parent order then
+        state order.
+    n_rows : int
+        Rows of campaign data used.
+    iterations : int
+        EM iterations run.
+    converged : bool
+        Whether the largest parameter change fell below the tolerance.
+
+    Examples
+    --------
+    >>> fit = NoisyOrFit("R1", "1", ("stator",), 0.01, ((("stator", "faulty"), 0.9),),
+    ...                  100, 1, True)
+    >>> fit.link("stator", "faulty")
+    0.9
+    """
+
+    residual: str
+    alarm_state: str
+    parents: tuple[str, ...]
+    leak: float
+    links: tuple[tuple[tuple[str, str], float], ...]
+    n_rows: int
+    iterations: int
+    converged: bool
+
+    def link(self, parent: str, state: str) -> float:
+        """Link probability of one abnormal parent state.
+
+        Parameters
+        ----------
+        parent : str
+            A parent of the residual.
+        state : str
+            One of its abnormal states.
+
+        Returns
+        -------
+        float
+            ``p_parent,state``.
+
+        Raises
+        ------
+        NetworkSpecificationError
+            If there is no link for this parent state.
+
+        Examples
+        --------
+        >>> NoisyOrFit("R", "1", ("a",), 0.0, ((("a", "faulty"), 0.5),), 1, 1, True).link(
+        ...     "a", "faulty")
+        0.5
+        """
+        for key, value in self.links:
+            if key == (parent, state):
+                return value
+        raise NetworkSpecificationError(
+            f"noisy-OR of residual '{self.residual}': no link for parent '{parent}' in "
+            f"state '{state}'; expected one of {tuple(k for k, _ in self.links)}"
+        )
+
+
+def _noisy_or_setup(
+    structure: nx.DiGraph, residual: str
+) -> tuple[tuple[str, ...], str, str, list[tuple[str, str]]]:
+    if residual not in structure.nodes or structure.nodes[residual]["layer"] != "residual":
+        raise NetworkSpecificationError(
+            f"noisy-OR: '{residual}' is not a residual of the structure"
+        )
+    states = structure.nodes[residual]["states"]
+    nominal = NOMINAL_STATES["residual"]
+    if len(states) != 2:
+        raise NetworkSpecificationError(
+            f"noisy-OR of residual '{residual}': needs two states (nominal '0' and an alarm), "
+            f"found {states}"
+        )
+    alarm = next(s for s in states if s != nominal)
+    parents = tuple(sorted(structure.predecessors(residual)))
+    causes: list[tuple[str, str]] = []
+    for parent in parents:
+        layer = structure.nodes[parent]["layer"]
+        for state in structure.nodes[parent]["states"]:
+            if state != NOMINAL_STATES[layer]:
+                causes.append((parent, state))
+    return parents, nominal, alarm, causes
+
+
+def fit_noisy_or(
+    structure: nx.DiGraph,
+    data: pd.DataFrame,
+    residual: str,
+    *,
+    pseudo_counts: tuple[float, float] = (1.0, 1.0),
+    max_iter: int = 500,
+    tol: float = 1e-10,
+) -> NoisyOrFit:
+    """Fit a noisy-OR-with-leak model of one residual by expectation-maximisation.
+
+    Model: every abnormal parent state ``(c, s)`` present in a row raises the alarm
+    independently with probability ``p_cs``, and a leak raises it with probability
+    ``leak`` in every row; the alarm is the OR of these hidden causes.  EM treats the
+    causes as latent: given an alarm, cause ``i`` is credited ``q_i / P(alarm)``; the
+    M-step adds the pseudo counts ``(a, b)`` (alarm, no alarm) to the expected counts,
+    i.e. a MAP estimate under a ``Beta(a + 1, b + 1)`` prior, which keeps every
+    parameter strictly inside (0, 1).  Single-fault rows identify each link
+    directly; multiple-fault rows are used too.  Rows are grouped into distinct
+    patterns first, so the cost is per pattern, not per row.
+
+    Parameters
+    ----------
+    structure : networkx.DiGraph
+        A structure accepted by :func:`prognosis.network.validate_structure`.
+    data : pandas.DataFrame
+        Campaign table, see :func:`prognosis.network.check_campaign_data`.
+    residual : str
+        A residual node with two states.
+    pseudo_counts : tuple of float, optional
+        ``(a, b)`` >= 0: pseudo alarms and pseudo non-alarms added to every parameter.
+    max_iter : int, optional
+        EM iteration limit.
+    tol : float, optional
+        Stop when no parameter moves by more than this.
+
+    Returns
+    -------
+    NoisyOrFit
+        Leak and link probabilities.
+
+    Raises
+    ------
+    NetworkSpecificationError
+        If ``residual`` is not a two-state residual, the data are invalid, or the pseudo
+        counts are negative or not finite.
+
+    Examples
+    --------
+    >>> import networkx as nx, pandas as pd
+    >>> g = nx.DiGraph([("a", "R"), ("b", "R")])
+    >>> nx.set_node_attributes(g, {"a": "component", "b": "component", "R": "residual"},
+    ...                        "layer")
+    >>> rows = ([("ok", "ok", "0")] * 95 + [("ok", "ok", "1")] * 5
+    ...         + [("faulty", "ok", "1")] * 80 + [("faulty", "ok", "0")] * 20
+    ...         + [("ok", "faulty", "1")] * 50 + [("ok", "faulty", "0")] * 50)
+    >>> fit = fit_noisy_or(g, pd.DataFrame(rows, columns=["a", "b", "R"]), "R",
+    ...                    pseudo_counts=(0.0, 0.0))
+    >>> round(fit.leak, 4), round(fit.link("a", "faulty"), 4), round(fit.link("b", "faulty"), 4)
+    (0.05, 0.7895, 0.4737)
+
+    References
+    ----------
+    .. [1] Pearl, J., *Probabilistic Reasoning in Intelligent Systems*, Morgan
+       Kaufmann, 1988, section 4.3.2 (noisy-OR).
+    .. [2] Henrion, M., "Some practical issues in constructing belief networks",
+       *Uncertainty in Artificial Intelligence* 3, 1989 (the leak).
+    .. [3] Vomlel, J., "Noisy-or classifier", *International Journal of Intelligent
+       Systems* 21, 2006 (EM for noisy-OR parameters).
+    """
+    structure = validate_structure(structure)
+    parents, _, alarm, causes = _noisy_or_setup(structure, residual)
+    a, b = (float(x) for x in pseudo_counts)
+    if not (math.isfinite(a) and math.isfinite(b)) or a < 0 or b < 0:
+        raise NetworkSpecificationError(
+            f"noisy-OR of residual '{residual}': pseudo_counts {pseudo_counts!r}; expected two "
+            "finite numbers >= 0"
+        )
+    table = check_campaign_data(structure, data)
+
+    # Distinct patterns: which causes are active, and whether the alarm fired.
+    cause_index = {cause: i for i, cause in enumerate(causes)}
+    active = np.zeros((len(table), len(causes)), dtype=bool)
+    for parent in parents:
+        column = table[parent].to_numpy()
+        for state in structure.nodes[parent]["states"]:
+            if (parent, state) in cause_index:
+                active[:, cause_index[(parent, state)]] = column == state
+    fired = (table[residual].to_numpy() == alarm).astype(np.int64)
+    patterns, inverse = np.unique(
+        np.column_stack([active.astype(np.int64), fired]), axis=0, return_inverse=True
+    )
+    weights = np.bincount(inverse.ravel(), minlength=len(patterns)).astype(float)
+    pattern_active = patterns[:, :-1].astype(bool)
+    pattern_fired = patterns[:, -1].astype(bool)
+    # Column 0 is the leak, always active.
+    causes_on = np.column_stack([np.ones(len(patterns), dtype=bool), pattern_active])
+    exposure = (causes_on * weights[:, None]).sum(axis=0)
+
+    # Start from the detection rate of the rows where each cause is active.
+    theta = np.empty(causes_on.shape[1])
+    for j in range(causes_on.shape[1]):
+        on = causes_on[:, j]
+        theta[j] = ((weights * pattern_fired)[on].sum() + a + 0.5) / (
+            weights[on].sum() + a + b + 1.0
+        )
+    theta = np.clip(theta, 1e-6, 1 - 1e-6)
+    theta[0] = min(theta[0], 0.5)
+
+    converged = False
+    iterations = 0
+    for iterations in range(1, max_iter + 1):  # noqa: B007 - reported after the loop
+        q = np.where(causes_on, theta[None, :], 0.0)
+        p_alarm = 1.0 - np.prod(1.0 - q, axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            credit = np.where(
+                pattern_fired[:, None] & (p_alarm[:, None] > 0), q / p_alarm[:, None], 0.0
+            )
+        expected = (credit * weights[:, None]).sum(axis=0)
+        denominator = exposure + a + b
+        new = np.where(
+            denominator > 0, (expected + a) / np.where(denominator > 0, denominator, 1.0), theta
+        )
+        new = np.clip(new, 0.0, 1.0)
+        change = float(np.max(np.abs(new - theta)))
+        theta = new
+        if change < tol:
+            converged = True
+            break
+    if not converged:
+        logger.info(
+            "noisy-OR of residual '%s': EM stopped after %d iterations", residual, iterations
+        )
+    unseen = [causes[j - 1] for j in range(1, len(theta)) if exposure[j] == 0]
+    if unseen:
+        logger.info(
+            "noisy-OR of residual '%s': no campaign row with %s; their links are the prior "
+            "mean a / (a + b)",
+            residual,
+            ", ".join(f"{c}={s}" for c, s in unseen),
+        )
+    return NoisyOrFit(
+        residual=residual,
+        alarm_state=alarm,
+        parents=parents,
+        leak=float(theta[0]),
+        links=tuple((cause, float(theta[i + 1])) for i, cause in enumerate(causes)),
+        n_rows=len(table),
+        iterations=iterations,
+        converged=converged,
+    )
+
+
+def noisy_or_cpd(structure: nx.DiGraph, fit: NoisyOrFit) -> TableCPD:
+    """Expand a noisy-OR-with-leak fit into a full table.
+
+    ``P(alarm | pa) = 1 - (1 - leak) * prod(1 - p_cs)`` over the abnormal parent states
+    ``(c, s)`` present in ``pa``; ``P(nominal | pa)`` is the rest.
+
+    Parameters
+    ----------
+    structure : networkx.DiGraph
+        The structure the fit was made on.
+    fit : NoisyOrFit
+        Output of :func:`fit_noisy_or`.
+
+    Returns
+    -------
+    TableCPD
+        CPD of the residual, parents sorted by name.
+
+    Raises
+    ------
+    NetworkSpecificationError
+        If the fit does not match the structure.
+
+    Examples
+    --------
+    >>> import networkx as nx
+    >>> g = nx.DiGraph([("a", "R")])
+    >>> nx.set_node_attributes(g, {"a": "component", "R": "residual"}, "layer")
+    >>> fit = NoisyOrFit("R", "1", ("a",), 0.1, ((("a", "faulty"), 0.5),), 0, 0, True)
+    >>> noisy_or_cpd(g, fit).column({"a": "faulty"})  # 1 - 0.9 * 0.5
+    {'0': 0.45, '1': 0.55}
+
+    References
+    ----------
+    .. [1] Pearl, J., *Probabilistic Reasoning in Intelligent Systems*, Morgan
+       Kaufmann, 1988, section 4.3.2 (noisy-OR).
+    """
+    structure = validate_structure(structure)
+    parents, nominal, alarm, causes = _noisy_or_setup(structure, fit.residual)
+    if parents != fit.parents or alarm != fit.alarm_state or [c for c, _ in fit.links] != causes:
+        raise NetworkSpecificationError(
+            f"noisy-OR of residual '{fit.residual}': fit has parents {fit.parents}; "
+            f"expected {parents} from the structure"
+        )
+    link = dict(fit.links)
+    parent_states = tuple(structure.nodes[p]["states"] for p in parents)
+    states = structure.nodes[fit.residual]["states"]
+    n_columns = math.prod(len(s) for s in parent_states)
+    p_quiet = np.empty(n_columns)
+    for j, config in enumerate(itertools.product(*parent_states)):
+        survive = 1.0 - fit.leak
+        for parent, state in zip(parents, config, strict=True):
+            survive *= 1.0 - link.get((parent, state), 0.0)
+        p_quiet[j] = survive
+    values = np.vstack([p_quiet if s == nominal else 1.0 - p_quiet for s in states])
+    return TableCPD(fit.residual, states, values, parents=parents, parent_states=parent_states)
+
+
+# ---------------------------------------------------------------------------------------
+# The whole network
+# ---------------------------------------------------------------------------------------
+
+
+def learn_network(
+    structure: nx.DiGraph,
+    data: pd.DataFrame,
+    *,
+    failure_rates: Mapping[str, float],
+    horizon_hours: float,
+    prior_type: Literal["BDeu", "dirichlet"] = "BDeu",
+    equivalent_sample_size: float = 5.0,
+    pseudo_counts: float | Mapping[str, object] | None = None,
+    residual_model: ResidualModel | Mapping[str, ResidualModel] = "table",
+    noisy_or_pseudo_counts: tuple[float, float] = (1.0, 1.0),
+    name: str = "prognosis",
+) -> PrognosisNetwork:
+    """Learn every CPD of a fault-propagation network from campaign statistics.
+
+    Components get failure-rate priors (:func:`component_prior_cpds`); the campaign's
+    component columns are only used as parents.  Variables get full tables with the
+    chosen prior (:func:`prognosis.network.fit_tabular_cpds`).  Each residual gets,
+    according to ``residual_model``:
+
+    - ``"table"``: a full table with the chosen prior;
+    - ``"noisy-or"``: the expanded noisy-OR-with-leak fit (:func:`fit_noisy_or`), for
+      large parent sets (the number of parameters grows linearly, not exponentially);
+    - ``"hybrid"``: a full table with a Dirichlet prior whose mean is the noisy-OR fit,
+      ``equivalent_sample_size`` pseudo observations per parent configuration, so seen
+      configurations follow the counts and unseen ones the noisy-OR extrapolation.
+
+    Parameters
+    ----------
+    structure : networkx.DiGraph
+        A structure accepted by :func:`prognosis.network.validate_structure`.
+    data : pandas.DataFrame
+        Campaign table, see :func:`prognosis.network.check_campaign_data`.
+    failure_rates : Mapping[str, float]
+        Failure rate per component, failures per 1e6 operating hours.
+    horizon_hours : float
+        Prior horizon ``T`` in operating hours.
+    prior_type : {"BDeu", "dirichlet"}, optional
+        Prior of the full tables.
+    equivalent_sample_size : float, optional
+        BDeu equivalent sample size per node; for ``"hybrid"`` residuals, the pseudo
+        observations per parent configuration.
+    pseudo_counts : float or Mapping, optional
+        Dirichlet pseudo counts (see :func:`prognosis.network.fit_tabular_cpds`).
+    residual_model : {"table", "noisy-or", "hybrid"} or Mapping[str, str], optional
+        One model for every residual, or a model per residual (unlisted: ``"table"``).
+    noisy_or_pseudo_counts : tuple of float, optional
+        ``(a, b)`` for :func:`fit_noisy_or`.
+    name : str, optional
+        Network name.
+
+    Returns
+    -------
+    PrognosisNetwork
+        The learned network, layers recorded.
+
+    Raises
+    ------
+    NetworkSpecificationError
+        If the structure, the data, the rates, the prior or the residual models are
+        invalid.
+
+    Examples
+    --------
+    >>> import networkx as nx, pandas as pd
+    >>> g = nx.DiGraph([("stator", "R1")])
+    >>> nx.set_node_attributes(g, {"stator": "component", "R1": "residual"}, "layer")
+    >>> df = pd.DataFrame({"stator": ["ok"] * 50 + ["faulty"] * 50,
+    ...                    "R1": ["0"] * 48 + ["1"] * 2 + ["1"] * 45 + ["0"] * 5})
+    >>> net = learn_network(g, df, failure_rates={"stator": 2.0}, horizon_hours=8760.0)
+    >>> round(net.cpd("stator").column()["faulty"], 6)  # not the campaign's 0.5
+    0.017367
+    >>> round(net.cpd("R1").column({"stator": "faulty"})["1"], 4)  # (45 + 1.25) / (50 + 2.5)
+    0.881
+
+    References
+    ----------
+    .. [1] REFERENCES.md, section C.1, items 3 and 4 (CPDs from simulation; priors from
+       failure rates).
+    .. [2] Heckerman, D., Geiger, D. and Chickering, D. M., "Learning Bayesian
+       networks: the combination of knowledge and statistical data", *Machine
+       Learning* 20, 1995.
+    """
+    structure = validate_structure(structure)
+    table = check_campaign_data(structure, data)
+    residuals = [n for n in structure.nodes if structure.nodes[n]["layer"] == "residual"]
+    models = _residual_models(residuals, residual_model)
+
+    cpds: dict[str, TableCPD] = dict(component_prior_cpds(structure, failure_rates, horizon_hours))
+    tabular = [
+        n
+        for n in structure.nodes
+        if structure.nodes[n]["layer"] == "variable" or models.get(n) == "table"
+    ]
+    cpds.update(
+        fit_tabular_cpds(
+            structure,
+            table,
+            nodes=tabular,
+            prior_type=prior_type,
+            equivalent_sample_size=equivalent_sample_size,
+            pseudo_counts=pseudo_counts,
+        )
+    )
+    hybrid_counts: dict[str, np.ndarray] = {}
+    for residual in residuals:
+        if models[residual] == "table":
+            continue
+        fit = fit_noisy_or(structure, table, residual, pseudo_counts=noisy_or_pseudo_counts)
+        expanded = noisy_or_cpd(structure, fit)
+        if models[residual] == "noisy-or":
+            cpds[residual] = expanded
+        else:
+            strength = float(equivalent_sample_size)
+            if not (strength > 0 and math.isfinite(strength)):
+                raise NetworkSpecificationError(
+                    f"equivalent_sample_size {equivalent_sample_size!r}: expected a positive number"
+                )
+            # Strictly positive pseudo counts: a noisy-OR column is never exactly 0 or 1
+            # when the fit's parameters are inside (0, 1), but guard against round-off.
+            hybrid_counts[residual] = np.maximum(strength * expanded.values, 1e-12)
+    if hybrid_counts:
+        cpds.update(
+            fit_tabular_cpds(
+                structure,
+                table,
+                nodes=list(hybrid_counts),
+                prior_type="dirichlet",
+                pseudo_counts=hybrid_counts,
+            )
+        )
+    return build_prognosis_network(structure, cpds, name=name)
+
+
+def _residual_models(residuals: list[str], spec: str | Mapping[str, str]) -> dict[str, str]:
+    if isinstance(spec, str):
+        if spec not in _RESIDUAL_MODELS:
+            raise NetworkSpecificationError(
+                f"residual_model {spec!r} is unknown; expected one of {_RESIDUAL_MODELS}"
+            )
+        return {r: spec for r in residuals}
+    if not isinstance(spec, Mapping):
+        raise NetworkSpecificationError(
+            f"residual_model: expected a model name or a mapping, found {type(spec).__name__}"
+        )
+    unknown = sorted(set(spec) - set(residuals))
+    if unknown:
+        raise NetworkSpecificationError(
+            f"residual_model names '{unknown[0]}', which is not a residual of the structure"
+        )
+    models = {}
+    for residual in residuals:
+        model = spec.get(residual, "table")
+        if model not in _RESIDUAL_MODELS:
+            raise NetworkSpecificationError(
+                f"residual '{residual}': residual_model {model!r} is unknown; expected one of "
+                f"{_RESIDUAL_MODELS}"
+            )
+        models[residual] = model
+    return models
