@@ -1,0 +1,685 @@
+"""C code generation from :class:`~bg_core.equations.StateEquations` (private).
+
+The batch engine (:mod:`bg_core.batch`) integrates many scenarios at once, laid out as
+*lanes* of one array: a state ``x_i`` of lane ``l`` lives at ``x[i*W + l]``.  This
+module turns the sympy equations into the model-specific half of the C kernel:
+
+``bgk_rhs``
+    the state derivatives of a pack of ``W`` lanes, one loop over the lanes whose
+    body is the common-subexpression-eliminated right-hand side, so that gcc
+    vectorises it across lanes (with the SIMD variants of ``sin``, ``exp``, ... from
+    glibc's libmvec where the model calls them);
+``bgk_jac``
+    the right-hand side, its Jacobian ``df/dx`` (dense, lane-innermost) and its
+    explicit time derivative ``df/dt``, for the Rosenbrock method; symbolic where
+    every derivative can be printed, else finite differences of ``bgk_rhs``;
+``bgk_out1``
+    the outputs of one lane at one time (sampling is scalar work);
+``bgk_brk1``
+    the *time breakpoints* of one lane: the instants where a condition on ``t`` alone
+    (``t > 0.5``, ``min(t/Tr, 1)``, ``abs(t - t1)``) switches, so that the integrator
+    stops there instead of stepping across a discontinuity.
+
+Inputs are substituted into the equations (they are expressions of ``t`` and the
+parameters), so every generated function sees only ``t``, states and parameters.
+
+References
+----------
+.. [1] sympy developers, *Code generation* (``sympy.printing.c``, ``sympy.cse``),
+   https://docs.sympy.org/latest/modules/codegen.html
+.. [2] GNU C Library manual, *Vector math library (libmvec)*: SIMD variants of the
+   libm functions, called by gcc for loops it vectorises.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import sympy
+from sympy.printing.c import C99CodePrinter
+
+from bg_core.equations import StateEquations, T
+from bg_core.exceptions import SimulationError
+
+__all__ = ["ModelCode", "generate_model_code", "equations_fingerprint", "SIMD_FUNCTIONS"]
+
+#: Bump when the generated code changes meaning (it is part of the cache key).
+CODEGEN_VERSION = "9"
+
+#: libm functions that glibc's libmvec provides SIMD variants of (x86-64, glibc >= 2.35);
+#: each is declared ``#pragma omp declare simd`` so gcc may call the vector variant.
+SIMD_FUNCTIONS: dict[str, int] = {
+    "sin": 1, "cos": 1, "tan": 1, "asin": 1, "acos": 1, "atan": 1, "atan2": 2,
+    "sinh": 1, "cosh": 1, "tanh": 1, "exp": 1, "log": 1, "pow": 2,
+}
+
+
+@dataclass(frozen=True, slots=True)
+class ModelCode:
+    """The model-specific C source of a batch kernel.
+
+    Parameters
+    ----------
+    source : str
+        C source defining ``NX``, ``NP``, ``NY``, ``NBRK``, ``HAS_SYMJAC`` and the
+        functions ``bgk_rhs``, ``bgk_jac`` (when symbolic), ``bgk_out1``, ``bgk_brk1``.
+    n_states, n_params, n_outputs, n_breaks : int
+        Sizes.
+    symbolic_jacobian : bool
+        Whether ``bgk_jac`` is symbolic (otherwise the driver uses finite differences).
+    functions : tuple of str
+        The libm functions the code calls.
+    """
+
+    source: str
+    n_states: int
+    n_params: int
+    n_outputs: int
+    n_breaks: int
+    symbolic_jacobian: bool
+    functions: tuple[str, ...]
+
+
+def equations_fingerprint(eqs: StateEquations) -> str:
+    """A stable hash of everything the generated code depends on.
+
+    Parameters
+    ----------
+    eqs : StateEquations
+        The equations.
+
+    Returns
+    -------
+    str
+        Hex SHA-256 of the states, parameters, inputs, their expressions, the
+        right-hand side and the outputs (``sympy.srepr``), and the generator version.
+    """
+    h = hashlib.sha256()
+    parts: list[str] = [
+        CODEGEN_VERSION,
+        repr([s.name for s in eqs.states]),
+        repr([p.name for p in eqs.params]),
+        repr([u.name for u in eqs.inputs]),
+        repr(list(eqs.outputs)),
+        *(sympy.srepr(e) for e in eqs.input_exprs),
+        *(sympy.srepr(e) for e in eqs.rhs),
+        "|",
+        *(sympy.srepr(e) for e in eqs.out),
+    ]
+    for part in parts:
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+class _Printer(C99CodePrinter):
+    """C99 printer for lane code: branch-free helpers, exact double literals."""
+
+    def __init__(self) -> None:
+        super().__init__({"strict": True})
+        self.used: set[str] = set()
+
+    # numbers ---------------------------------------------------------------
+    def _print_Float(self, expr: sympy.Float) -> str:
+        return _double(float(expr))
+
+    def _print_Integer(self, expr: sympy.Integer) -> str:
+        return _double(float(int(expr)))
+
+    def _print_Rational(self, expr: sympy.Rational) -> str:
+        return _double(float(expr))
+
+    def _print_Pi(self, expr: sympy.Expr) -> str:
+        return _double(math.pi)
+
+    def _print_Exp1(self, expr: sympy.Expr) -> str:
+        return _double(math.e)
+
+    def _print_BooleanTrue(self, expr: sympy.Expr) -> str:
+        return "1"
+
+    def _print_BooleanFalse(self, expr: sympy.Expr) -> str:
+        return "0"
+
+    def _print_NaN(self, expr: sympy.Expr) -> str:
+        return "NAN"
+
+    def _print_Infinity(self, expr: sympy.Expr) -> str:
+        return "INFINITY"
+
+    def _print_NegativeInfinity(self, expr: sympy.Expr) -> str:
+        return "(-INFINITY)"
+
+    def _print_ComplexInfinity(self, expr: sympy.Expr) -> str:
+        return "NAN"
+
+    # powers ------------------------------------------------------------------
+    def _print_Pow(self, expr: sympy.Pow) -> str:
+        base, ex = expr.base, expr.exp
+        b = self._print(base)
+        if ex.is_Integer:
+            n = int(ex)
+            if n == 0:
+                return "1.0"
+            if abs(n) <= 4:
+                prod = "*".join([f"({b})"] * abs(n))
+                return f"({prod})" if n > 0 else f"(1.0/({prod}))"
+            self.used.add("pow")
+            return f"pow({b}, {_double(float(n))})"
+        if ex == sympy.S.Half:
+            return f"sqrt({b})"
+        if ex == -sympy.S.Half:
+            return f"(1.0/sqrt({b}))"
+        if ex.is_Rational and ex.q == 2 and abs(ex.p) <= 9:
+            k = (abs(ex.p) - 1) // 2
+            prod = "*".join([f"({b})"] * k + [f"sqrt({b})"])
+            return f"({prod})" if ex.p > 0 else f"(1.0/({prod}))"
+        self.used.add("pow")
+        return f"pow({b}, {self._print(ex)})"
+
+    # functions -------------------------------------------------------------
+    def _print_Function(self, expr: sympy.Expr) -> str:
+        name = type(expr).__name__
+        if name in SIMD_FUNCTIONS or name in ("sqrt", "cbrt", "log1p", "expm1", "hypot"):
+            self.used.add(name)
+            # cos through a SIMD wrapper: gcc would otherwise fuse sin(u) and cos(u) into
+            # a scalar sincos call and give up vectorising the loop
+            cname = "bg_cos" if name == "cos" else name
+            return f"{cname}({', '.join(self._print(a) for a in expr.args)})"
+        return super()._print_Function(expr)
+
+    def _print_cos(self, expr: sympy.Expr) -> str:
+        return self._print_Function(expr)
+
+    def _print_exp(self, expr: sympy.Expr) -> str:
+        self.used.add("exp")
+        return f"exp({self._print(expr.args[0])})"
+
+    def _print_log(self, expr: sympy.Expr) -> str:
+        self.used.add("log")
+        return f"log({self._print(expr.args[0])})"
+
+    def _print_Abs(self, expr: sympy.Expr) -> str:
+        return f"fabs({self._print(expr.args[0])})"
+
+    def _print_sign(self, expr: sympy.Expr) -> str:
+        return f"bg_sign({self._print(expr.args[0])})"
+
+    def _print_Heaviside(self, expr: sympy.Expr) -> str:
+        h0 = self._print(expr.args[1]) if len(expr.args) > 1 else "0.5"
+        return f"bg_heaviside({self._print(expr.args[0])}, {h0})"
+
+    def _print_Max(self, expr: sympy.Expr) -> str:
+        return self._fold("bg_max", expr.args)
+
+    def _print_Min(self, expr: sympy.Expr) -> str:
+        return self._fold("bg_min", expr.args)
+
+    def _fold(self, fn: str, args: Sequence[sympy.Expr]) -> str:
+        out = self._print(args[0])
+        for a in args[1:]:
+            out = f"{fn}({out}, {self._print(a)})"
+        return out
+
+    # logic -------------------------------------------------------------------
+    def _print_Piecewise(self, expr: sympy.Piecewise) -> str:
+        pieces = list(expr.args)
+        if pieces[-1].cond == sympy.true:
+            out = self._print(pieces[-1].expr)
+            pieces = pieces[:-1]
+        else:
+            out = "NAN"
+        for e, c in reversed(pieces):
+            out = f"(({self._print(c)}) ? ({self._print(e)}) : ({out}))"
+        return out
+
+    def _print_ITE(self, expr: sympy.Expr) -> str:
+        c, a, b = expr.args
+        return f"(({self._print(c)}) ? ({self._print(a)}) : ({self._print(b)}))"
+
+    def _print_Relational(self, expr: sympy.Expr) -> str:
+        op = {"==": "==", "!=": "!=", "<": "<", "<=": "<=", ">": ">", ">=": ">="}[expr.rel_op]
+        return f"({self._print(expr.lhs)} {op} {self._print(expr.rhs)})"
+
+    def _print_And(self, expr: sympy.Expr) -> str:
+        return "(" + " & ".join(f"({self._print(a)})" for a in expr.args) + ")"
+
+    def _print_Or(self, expr: sympy.Expr) -> str:
+        return "(" + " | ".join(f"({self._print(a)})" for a in expr.args) + ")"
+
+    def _print_Not(self, expr: sympy.Expr) -> str:
+        return f"(!({self._print(expr.args[0])}))"
+
+    def _print_Symbol(self, expr: sympy.Symbol) -> str:
+        return expr.name
+
+
+def _double(v: float) -> str:
+    if math.isnan(v):
+        return "NAN"
+    if math.isinf(v):
+        return "INFINITY" if v > 0 else "(-INFINITY)"
+    s = repr(v)
+    if "e" not in s and "." not in s:
+        s += ".0"
+    return s
+
+
+# ----------------------------------------------------------------------------------
+# Symbol maps
+# ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class _Syms:
+    t: sympy.Symbol
+    x: tuple[sympy.Symbol, ...]
+    p: tuple[sympy.Symbol, ...]
+    q: tuple[sympy.Symbol, ...] = ()
+
+
+def _real_symbols(eqs: StateEquations) -> tuple[_Syms, dict[sympy.Basic, sympy.Basic]]:
+    """Real-valued C-named symbols (``T``, ``X0``, ``P0``) and the substitution map."""
+    ts = sympy.Symbol("T", real=True)
+    xs = tuple(sympy.Symbol(f"X{i}", real=True) for i in range(len(eqs.states)))
+    ps = tuple(sympy.Symbol(f"P{j}", real=True) for j in range(len(eqs.params)))
+    sub: dict[sympy.Basic, sympy.Basic] = {T: ts}
+    sub.update(dict(zip(eqs.states, xs, strict=True)))
+    sub.update(dict(zip(eqs.params, ps, strict=True)))
+    # the same names with assumptions (laws use real symbols): map by name as well
+    pairs = [(T, ts), *zip(eqs.states, xs, strict=True), *zip(eqs.params, ps, strict=True)]
+    byname = {s.name: r for s, r in pairs}
+    return _Syms(ts, xs, ps), {**sub, **{sympy.Symbol(n, real=True): r for n, r in byname.items()}}
+
+
+def _substituted(eqs: StateEquations, sub: dict[sympy.Basic, sympy.Basic]
+                 ) -> tuple[list[sympy.Expr], list[sympy.Expr]]:
+    """rhs and outputs with the inputs replaced by their expressions, in C symbols."""
+    inp = {u: e.xreplace(sub) for u, e in zip(eqs.inputs, eqs.input_exprs, strict=True)}
+    full = {**sub, **inp}
+    rhs = [sympy.sympify(e).xreplace(full) for e in eqs.rhs]
+    out = [sympy.sympify(e).xreplace(full) for e in eqs.out]
+    return rhs, out
+
+
+def _check_free(exprs: Iterable[sympy.Expr], allowed: set[sympy.Symbol], what: str,
+                name: str) -> None:
+    for e in exprs:
+        extra = {s for s in e.free_symbols if s not in allowed}
+        if extra:
+            names = ", ".join(sorted(str(s) for s in extra))
+            raise SimulationError(
+                f"model {name!r}: the {what} use {names}, which is neither a state, a "
+                "parameter, an input nor t, so they cannot be compiled")
+
+
+# ----------------------------------------------------------------------------------
+# Breakpoints
+# ----------------------------------------------------------------------------------
+
+
+def _breakpoints(exprs: Iterable[sympy.Expr], syms: _Syms) -> list[sympy.Expr]:
+    """Times (expressions of the parameters) where a condition on ``t`` alone switches."""
+    xset = set(syms.x)
+    found: list[sympy.Expr] = []
+    seen: set[sympy.Expr] = set()
+
+    def consider(diff: sympy.Expr) -> None:
+        diff = sympy.expand(diff)
+        if diff.free_symbols & xset or syms.t not in diff.free_symbols:
+            return
+        poly = sympy.Poly(diff, syms.t) if diff.is_polynomial(syms.t) else None
+        if poly is None or poly.degree() != 1:
+            return
+        a, b = poly.all_coeffs()
+        if a.free_symbols & {syms.t} or b.free_symbols & {syms.t}:
+            return
+        tb = sympy.simplify(-b / a)
+        if tb not in seen:
+            seen.add(tb)
+            found.append(tb)
+
+    for e in exprs:
+        for node in sympy.preorder_traversal(e):
+            if isinstance(node, sympy.core.relational.Relational):
+                consider(node.lhs - node.rhs)
+            elif isinstance(node, (sympy.sign, sympy.Abs, sympy.Heaviside)):
+                consider(node.args[0])
+            elif isinstance(node, (sympy.Min, sympy.Max)):
+                args = node.args
+                for i in range(len(args)):
+                    for j in range(i + 1, len(args)):
+                        consider(args[i] - args[j])
+    return found
+
+
+# ----------------------------------------------------------------------------------
+# Emission
+# ----------------------------------------------------------------------------------
+
+
+def _loads(used: set[sympy.Symbol], syms: _Syms, lane: bool) -> list[str]:
+    lines = []
+    if syms.t in used:
+        lines.append("const double T = tt[l];" if lane else "const double T = t;")
+    for i, s in enumerate(syms.x):
+        if s in used:
+            lines.append(f"const double {s.name} = x[{i}*W + l];" if lane
+                         else f"const double {s.name} = x[{i}];")
+    for j, s in enumerate(syms.p):
+        if s in used:
+            lines.append(f"const double {s.name} = p[{j}*W + l];" if lane
+                         else f"const double {s.name} = p[{j}];")
+    for k, s in enumerate(syms.q):
+        if s in used:
+            j = len(syms.p) + k
+            lines.append(f"const double {s.name} = p[{j}*W + l];" if lane
+                         else f"const double {s.name} = p[{j}];")
+    return lines
+
+
+def _body(printer: _Printer, exprs: Sequence[sympy.Expr], targets: Sequence[str],
+          syms: _Syms, lane: bool) -> list[str]:
+    """Loads, CSE temporaries and assignments ``targets[k] = exprs[k]``."""
+    if not exprs:
+        return []
+    gen = sympy.numbered_symbols("c", real=True)
+    reps, red = sympy.cse(list(exprs), symbols=gen, order="none")
+    used: set[sympy.Symbol] = set()
+    for _, e in reps:
+        used |= e.free_symbols
+    for e in red:
+        used |= e.free_symbols
+    lines = _loads(used, syms, lane)
+    for s, e in reps:
+        lines.append(f"const double {s.name} = {printer.doprint(e)};")
+    for tgt, e in zip(targets, red, strict=True):
+        lines.append(f"{tgt} = {printer.doprint(e)};")
+    return lines
+
+
+def _clean_derivative(e: sympy.Expr) -> sympy.Expr:
+    """Drop Dirac deltas (derivatives of jumps, zero almost everywhere)."""
+    if e.has(sympy.DiracDelta):
+        e = e.replace(lambda a: isinstance(a, sympy.DiracDelta), lambda a: sympy.S.Zero)
+    return e
+
+
+class _Hoister:
+    """Replace parameter-only subexpressions by symbols ``Q0, Q1, ...``.
+
+    They are computed once per lane and parameter segment (``bgk_derive``) instead of at
+    every right-hand-side evaluation: reciprocals of parameters, products of parameters,
+    their functions.  Numeric factors join the parameter group of a product or sum.
+    """
+
+    def __init__(self, params: set[sympy.Symbol]) -> None:
+        self.params = params
+        self.defs: list[tuple[sympy.Symbol, sympy.Expr]] = []
+        self.index: dict[sympy.Expr, sympy.Symbol] = {}
+
+    def _q(self, e: sympy.Expr) -> sympy.Expr:
+        if e.is_Symbol or e.is_Number:
+            return e
+        q = self.index.get(e)
+        if q is None:
+            q = sympy.Symbol(f"Q{len(self.defs)}", real=True)
+            self.index[e] = q
+            self.defs.append((q, e))
+        return q
+
+    def _pure(self, e: sympy.Basic) -> bool:
+        return isinstance(e, sympy.Expr) and e.free_symbols <= self.params
+
+    def __call__(self, e: sympy.Basic) -> sympy.Basic:
+        if e.is_Atom:
+            return e
+        if self._pure(e):
+            return self._q(e) if e.free_symbols else e
+        if isinstance(e, (sympy.Add, sympy.Mul)):
+            group = [a for a in e.args if self._pure(a)]
+            rest = [self(a) for a in e.args if not self._pure(a)]
+            if any(a.free_symbols for a in group):
+                return e.func(self._q(e.func(*group)), *rest)
+            return e.func(*group, *rest)
+        return e.func(*[self(a) for a in e.args])
+
+
+def _derivatives(rhs: list[sympy.Expr], syms: _Syms
+                 ) -> tuple[list[tuple[int, int, sympy.Expr]], list[sympy.Expr]]:
+    """Nonzero Jacobian entries ``(i, j, df_i/dx_j)`` and ``df/dt``."""
+    entries: list[tuple[int, int, sympy.Expr]] = []
+    for i, e in enumerate(rhs):
+        for j, xj in enumerate(syms.x):
+            if xj in e.free_symbols:
+                d = _clean_derivative(sympy.diff(e, xj))
+                if d != 0:
+                    entries.append((i, j, d))
+    ft = [sympy.sympify(_clean_derivative(sympy.diff(e, syms.t)) if syms.t in e.free_symbols
+                        else 0) for e in rhs]
+    bad = (sympy.Derivative, sympy.Subs, sympy.re, sympy.im)
+    for e in [d for _, _, d in entries] + ft:
+        if any(e.has(b) for b in bad):
+            raise SimulationError("the symbolic Jacobian holds unevaluated derivatives")
+    return entries, ft
+
+
+def _sparse_lu(n: int, pattern: set[tuple[int, int]], limit: int) -> list[str] | None:
+    """Unrolled LU (no pivoting) of ``E = I/(h*gamma) - J`` on J's sparsity, and solves.
+
+    Returns the C lines of ``bgk_lu`` and ``bgk_sol``, or None if the elimination
+    (with fill-in) takes more than ``limit`` multiply-adds.
+    """
+    start = set(pattern) | {(i, i) for i in range(n)}
+    rows = [sorted(j for (i, j) in start if i == r) for r in range(n)]
+    nz = [set(r) for r in rows]
+    ops = 0
+    for k in range(n):
+        upper = sorted(j for j in nz[k] if j > k)
+        for i in range(k + 1, n):
+            if k in nz[i]:
+                nz[i].update(upper)
+                ops += len(upper) + 1
+                if ops > limit:
+                    return None
+    slots = [(i, j) for i in range(n) for j in sorted(nz[i]) if i != j]
+    idx = {ij: k for k, ij in enumerate(slots)}
+    lu: list[str] = ["    const double h = hinv[l];", "    double g = 1.0;"]
+    for i in range(n):
+        for j in sorted(nz[i]):
+            if (i, j) in start:
+                diag = "h - " if i == j else "-"
+                lu.append(f"    double e{i}_{j} = {diag}J[({i}*NX + {j})*W + l];")
+            else:
+                lu.append(f"    double e{i}_{j} = 0.0;")
+    for i in range(n):
+        terms = " + ".join(f"fabs(e{i}_{j})" for j in sorted(nz[i]) if (i, j) in start)
+        lu.append(f"    const double r{i} = {terms};")
+    for k in range(n):
+        lu.append(f"    g = (fabs(e{k}_{k}) > 1e-13*r{k} && fabs(e{k}_{k}) < INFINITY) ? g : 0.0;")
+        lu.append(f"    const double d{k} = 1.0/e{k}_{k};")
+        upper = sorted(j for j in nz[k] if j > k)
+        for i in range(k + 1, n):
+            if k in nz[i]:
+                lu.append(f"    e{i}_{k} *= d{k};")
+                for j in upper:
+                    lu.append(f"    e{i}_{j} -= e{i}_{k}*e{k}_{j};")
+    for (i, j), q in idx.items():
+        lu.append(f"    E[{q}*W + l] = e{i}_{j};")
+    for k in range(n):
+        lu.append(f"    dinv[{k}*W + l] = d{k};")
+    lu.append("    ok[l] = g;")
+    sol: list[str] = [f"    double b{i} = b[{i}*W + l];" for i in range(n)]
+    for i in range(n):
+        for k in sorted(j for j in nz[i] if j < i):
+            sol.append(f"    b{i} -= E[{idx[(i, k)]}*W + l]*b{k};")
+    for i in reversed(range(n)):
+        for j in sorted(j for j in nz[i] if j > i):
+            sol.append(f"    b{i} -= E[{idx[(i, j)]}*W + l]*b{j};")
+        sol.append(f"    b{i} *= dinv[{i}*W + l];")
+    sol += [f"    b[{i}*W + l] = b{i};" for i in range(n)]
+    return ["void bgk_lu(const double *restrict J, const double *restrict hinv,",
+            "            double *restrict E, double *restrict dinv, double *restrict ok) {",
+            "  for (int l = 0; l < W; l++) {", *lu, "  }", "}",
+            "void bgk_sol(const double *restrict E, const double *restrict dinv,",
+            "             double *restrict b) {",
+            "  for (int l = 0; l < W; l++) {", *sol, "  }", "}"]
+
+
+def generate_model_code(eqs: StateEquations, *, lanes: int, jacobian: bool = True,
+                        sparse_lu_limit: int = 20000) -> ModelCode:
+    """Generate the model-specific C code of a batch kernel.
+
+    Parameters
+    ----------
+    eqs : StateEquations
+        The equations (no unsolved algebraic loop).
+    lanes : int
+        Scenarios per pack (the ``W`` of the lane layout).
+    jacobian : bool
+        Whether to try a symbolic Jacobian (``df/dx`` and ``df/dt``).
+    sparse_lu_limit : int
+        Largest unrolled sparse LU (multiply-adds, fill-in included) to generate; above
+        it the driver's dense LU is used.
+
+    Returns
+    -------
+    ModelCode
+        The source and its sizes.
+
+    Raises
+    ------
+    SimulationError
+        If the equations hold an unsolved algebraic loop, use a symbol that is not a
+        state, parameter, input or ``t``, or a construct the printer cannot express.
+    """
+    unsolved = eqs.unsolved_loops()
+    if unsolved:
+        raise SimulationError(
+            f"model {eqs.name!r}: the algebraic loop through "
+            f"{', '.join(unsolved[0].elements)} is not solved symbolically, so it "
+            "cannot be compiled")
+    syms, sub = _real_symbols(eqs)
+    rhs, out = _substituted(eqs, sub)
+    allowed = {syms.t, *syms.x, *syms.p}
+    _check_free(rhs, allowed, "state equations", eqs.name)
+    _check_free(out, allowed, "outputs", eqs.name)
+    nx, npar, ny = len(syms.x), len(syms.p), len(out)
+    brk = _breakpoints(rhs, syms)
+    for b in brk:
+        _check_free([b], set(syms.p), "breakpoints", eqs.name)
+
+    entries: list[tuple[int, int, sympy.Expr]] = []
+    ft: list[sympy.Expr] = []
+    symjac = False
+    if jacobian and nx > 0:
+        try:
+            entries, ft = _derivatives(rhs, syms)
+            symjac = True
+        except Exception:  # noqa: BLE001 - any failure means: finite differences
+            symjac = False
+    hoist = _Hoister(set(syms.p))
+    rhs_h = [hoist(e) for e in rhs]
+    jac_h = [hoist(e) for _, _, e in entries]
+    ft_h = [hoist(e) for e in ft]
+    out_h = [hoist(e) for e in out]
+    qsyms = tuple(q for q, _ in hoist.defs)
+    lsyms = _Syms(syms.t, syms.x, syms.p, qsyms)
+
+    printer = _Printer()
+    body: list[str] = []
+    try:
+        lines = _body(printer, rhs_h, [f"dx[{i}*W + l]" for i in range(nx)], lsyms, True)
+        body += ["void bgk_rhs(const double *restrict tt, const double *restrict x,",
+                 "             const double *restrict p, double *restrict dx) {",
+                 "  for (int l = 0; l < W; l++) {", *("    " + s for s in lines), "  }", "}"]
+        dlines = _body(printer, [e for _, e in hoist.defs],
+                       [f"q[{npar + k}]" for k in range(len(hoist.defs))], syms, False)
+        body += ["void bgk_derive(const double *restrict p, double *restrict q) {",
+                 "  for (int j = 0; j < NP; j++) q[j] = p[j];",
+                 *("  " + s for s in dlines), "}"]
+        olines = _body(printer, out_h, [f"y[{k}]" for k in range(ny)], lsyms, False)
+        plines = _body(printer, out_h, [f"y[{k}*W + l]" for k in range(ny)], lsyms, True)
+        blines = _body(printer, brk, [f"b[{k}]" for k in range(len(brk))], syms, False)
+    except Exception as err:  # the printer refuses a construct
+        raise SimulationError(f"model {eqs.name!r}: cannot generate C: {err}") from err
+    splu: list[str] | None = None
+    if symjac:
+        try:
+            jl = _body(printer, [*rhs_h, *jac_h, *ft_h],
+                       [f"f[{i}*W + l]" for i in range(nx)]
+                       + [f"J[({i}*NX + {j})*W + l]" for i, j, _ in entries]
+                       + [f"ft[{i}*W + l]" for i in range(nx)], lsyms, True)
+            body += ["void bgk_jac(const double *restrict tt, const double *restrict x,",
+                     "             const double *restrict p, double *restrict f,",
+                     "             double *restrict J, double *restrict ft) {",
+                     "  for (int l = 0; l < W; l++) {", *("    " + s for s in jl), "  }", "}"]
+            splu = _sparse_lu(nx, {(i, j) for i, j, _ in entries}, sparse_lu_limit)
+        except Exception:  # noqa: BLE001 - the printer refuses a derivative
+            symjac = False
+    if not symjac:
+        body += ["void bgk_jac(const double *restrict tt, const double *restrict x,",
+                 "             const double *restrict p, double *restrict f,",
+                 "             double *restrict J, double *restrict ft) {",
+                 "  (void)tt; (void)x; (void)p; (void)f; (void)J; (void)ft;", "}"]
+        splu = None
+    if splu is None:
+        splu = ["void bgk_lu(const double *restrict J, const double *restrict hinv,",
+                "            double *restrict E, double *restrict dinv, double *restrict ok) {",
+                "  (void)J; (void)hinv; (void)E; (void)dinv; (void)ok;", "}",
+                "void bgk_sol(const double *restrict E, const double *restrict dinv,",
+                "             double *restrict b) {", "  (void)E; (void)dinv; (void)b;", "}"]
+        has_splu = False
+    else:
+        has_splu = True
+    body += splu
+    body += ["void bgk_out1(double t, const double *restrict x,",
+             "              const double *restrict p, double *restrict y) {",
+             "  (void)t; (void)x; (void)p; (void)y;",
+             *("  " + s for s in olines), "}"]
+    body += ["void bgk_out(const double *restrict tt, const double *restrict x,",
+             "             const double *restrict p, double *restrict y) {",
+             "  (void)tt; (void)x; (void)p; (void)y;",
+             "  for (int l = 0; l < W; l++) {", *("    " + s for s in plines), "  }", "}"]
+    body += ["void bgk_brk1(const double *restrict p, double *restrict b) {",
+             "  (void)p; (void)b;", *("  " + s for s in blines), "}"]
+    nq = npar + len(hoist.defs)
+    src: list[str] = [
+        f"/* bg-prognosis batch kernel for model {eqs.name!r}; generated, do not edit */",
+        "#include <math.h>",
+        f"#define NX {nx}", f"#define NP {npar}", f"#define NY {ny}",
+        f"#define NBRK {len(brk)}", f"#define W {lanes}", f"#define NQ {nq}",
+        f"#define HAS_SYMJAC {1 if symjac else 0}", f"#define HAS_SPLU {1 if has_splu else 0}",
+        "const int bgk_dims[8] = {NX, NP, NY, NBRK, W, HAS_SYMJAC, NQ, HAS_SPLU};",
+    ]
+    text = "\n".join(body)
+    funcs = tuple(sorted(f for f in (*SIMD_FUNCTIONS, "sqrt", "cbrt", "log1p", "expm1", "hypot")
+                         if re.search(rf"\b{f}\(", text) or (f == "cos" and "bg_cos(" in text)))
+    for f in funcs:
+        if f in SIMD_FUNCTIONS:
+            args = ", ".join(["double"] * SIMD_FUNCTIONS[f])
+            src += ["#ifdef BGK_LIBMVEC", "#pragma omp declare simd notinbranch",
+                    f"extern double {f}({args});", "#endif"]
+    src += _HELPERS.splitlines()
+    src += body
+    return ModelCode("\n".join(src) + "\n", nx, npar, ny, len(brk), symjac, funcs)
+
+
+_HELPERS = r"""
+#ifdef BGK_LIBMVEC
+#pragma omp declare simd notinbranch
+__attribute__((noinline)) static double bg_cos(double x) { return cos(x); }
+#else
+static inline double bg_cos(double x) { return cos(x); }
+#endif
+static inline double bg_max(double a, double b) { return a > b ? a : b; }
+static inline double bg_min(double a, double b) { return a < b ? a : b; }
+static inline double bg_sign(double a) { return a > 0.0 ? 1.0 : (a < 0.0 ? -1.0 : 0.0); }
+static inline double bg_heaviside(double a, double h0) {
+  return a > 0.0 ? 1.0 : (a < 0.0 ? 0.0 : h0);
+}
+"""
