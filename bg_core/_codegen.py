@@ -301,8 +301,8 @@ def _substituted(eqs: StateEquations, sub: dict[sympy.Basic, sympy.Basic]
     """rhs and outputs with the inputs replaced by their expressions, in C symbols."""
     inp = {u: e.xreplace(sub) for u, e in zip(eqs.inputs, eqs.input_exprs, strict=True)}
     full = {**sub, **inp}
-    rhs = [sympy.sympify(e).xreplace(full) for e in eqs.rhs]
-    out = [sympy.sympify(e).xreplace(full) for e in eqs.out]
+    rhs = [e.xreplace(full) for e in eqs.rhs]
+    out = [e.xreplace(full) for e in eqs.out]
     return rhs, out
 
 
@@ -459,8 +459,8 @@ def _derivatives(rhs: list[sympy.Expr], syms: _Syms
                 d = _clean_derivative(sympy.diff(e, xj))
                 if d != 0:
                     entries.append((i, j, d))
-    ft = [sympy.sympify(_clean_derivative(sympy.diff(e, syms.t)) if syms.t in e.free_symbols
-                        else 0) for e in rhs]
+    ft = [_clean_derivative(sympy.diff(e, syms.t)) if syms.t in e.free_symbols
+          else sympy.Integer(0) for e in rhs]
     bad = (sympy.Derivative, sympy.Subs, sympy.re, sympy.im)
     for e in [d for _, _, d in entries] + ft:
         if any(e.has(b) for b in bad):
