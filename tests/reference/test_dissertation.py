@@ -26,7 +26,7 @@ import pytest
 import sympy
 
 from bg_core.causality import assign_causality
-from bg_core.equations import derive_state_equations, linearize
+from bg_core.equations import derive_state_equations
 from bg_core.io import MODEL_DIR, load_model, loads_model
 from bg_core.simulate import simulate
 
