@@ -9,18 +9,27 @@ The bond-graph layout is pure Python.  It is a layered (Sugiyama-style) drawing 
 
 1. one-port elements (sources, R, C, I) are *satellites* of the element they are bonded to
    and are drawn next to it, not laid out on their own;
-2. the skeleton is layered by longest path from the main power source (breadth-first
-   orientation, so the drawing reads left to right from the supply whatever the bond
-   directions), with dummy points on bonds that span several layers;
-3. layers are ordered by barycentre sweeps to reduce crossings, and placed vertically by
-   isotonic regression, so chains are straight and branches fan out symmetrically;
+2. the skeleton is layered by longest path from the main supply (the first source that
+   delivers power, with its sibling phases), oriented breadth-first so the drawing reads
+   left to right from the supply whatever the bond directions, with dummy points on bonds
+   that span several layers;
+3. layers are ordered by barycentre sweeps to reduce crossings, with the elements of a
+   capsule kept together, and placed vertically by a linear program that minimises the
+   vertical run of the bonds (chains come out straight, fans centred) under separation
+   constraints, including "capsules that share columns are stacked apart";
 4. the supplying source goes left of the first junction, a load (source or resistor) right
    of the last one, and the other satellites above and below their junction, fanned out
-   when there are several; sensors go beside what they measure, on a dashed signal line;
-5. a long band is wrapped into rows, like lines of text, preferably where one bond (and a
+   when there are several and moved off diagonal bonds; sensors go beside what they
+   measure, on a dashed signal line;
+5. bonds meet a junction within +-40 degrees of the horizontal and at least 38 degrees
+   apart (bent in the middle of the column gap if need be), and end far enough from a
+   busy junction that neighbouring strokes stay apart;
+6. a long band is wrapped into rows, like lines of text, preferably where one bond (and a
    capsule boundary) is cut; a cut bond returns through a channel between the rows;
-6. elements of a capsule (``motor.L_s``) are shaded in one box per capsule, titled with the
-   capsule prefix, and labelled without the prefix inside it.
+   parts of the model that are not connected are packed in shelves below the largest;
+7. elements of a capsule (``motor.L_s``) are shaded in one box per capsule and row,
+   nested for nested capsules, titled with the capsule name and labelled without the
+   prefix inside it; instances of one capsule (``drive1``, ``drive2``) share a colour.
 
 Everything is measured in inches with the real font metrics, so labels do not overlap and
 the figure grows with the model.
@@ -198,6 +207,12 @@ class _Layouter:
         self.signal_paths: dict[str, list[Point]] = {}
         self._dummies = 0
         self.group_margin = 0.0
+        self.grouped = any(group_of(n) is not None for n in bg.elements)
+
+    def gpath(self, n: str) -> tuple[str, ...]:
+        """The capsules around skeleton node ``n``, outermost first (``#n`` if none)."""
+        g = self.group_of(n)
+        return tuple(_ancestors(g)) if g is not None else (f"#{n}",)
 
     # -- structure ------------------------------------------------------------------------
     def split(self) -> tuple[list[str], dict[str, str]]:
@@ -261,10 +276,10 @@ class _Layouter:
         """Where the drawing starts: the element fed by the main supply.
 
         The supply is the first source that delivers power (its bond points away from
-        it), together with the sources of the same kind in the same capsule (the three
-        phases of a supply); a load or gradient written as a source elsewhere is not a
-        root.  Without a supplying source: any source, else an element no bond points
-        into, else the first element.
+        it), together with the sources of the same kind in the same capsule or in other
+        instances of it (the three phases of a supply); a load or gradient written as a
+        source elsewhere is not a root.  Without a supplying source: any source, else an
+        element no bond points into, else the first element.
         """
         bg = self.bg
         els = bg.elements
@@ -273,9 +288,9 @@ class _Layouter:
         def at(s: str) -> str:
             return anchor.get(s, s)
 
-        def top(n: str) -> str | None:
+        def top(n: str) -> str | None:  # voltage1, voltage2, ... are one kind
             g = self.group_of(n)
-            return g.split(".")[0] if g is not None else None
+            return _capsule_kind(g.split(".")[0]) if g is not None else None
 
         supplying = [s for s in sources
                      if at(s) in part and bg.bonds_of(s) and bg.bonds_of(s)[0].tail.element == s]
@@ -372,6 +387,22 @@ class _Layouter:
                 best, best_c = [list(x) for x in cur], c
             if best_c == 0:
                 break
+        if self.grouped:  # capsules contiguous in every layer, in one order throughout
+            pos = {n: i - (len(lay) - 1) / 2 for lay in best for i, n in enumerate(lay)}
+            acc: dict[str, list[float]] = {}
+            for n, p in pos.items():
+                if not n.startswith("dummy:"):
+                    for g in self.gpath(n):
+                        acc.setdefault(g, []).append(p)
+            rank = {g: sum(v) / len(v) for g, v in acc.items()}
+
+            def key(n: str) -> tuple[float, ...]:
+                if n.startswith("dummy:"):
+                    return (pos[n],)
+                return (*(rank[g] for g in self.gpath(n)), pos[n])
+
+            best = [sorted(lay, key=key) for lay in best]
+            self.rank = rank
         comp.layers = best
 
     # -- satellites around each skeleton node ---------------------------------------------
@@ -604,10 +635,50 @@ class _Layouter:
                 vals += [1.0, -1.0]
                 rhs.append(-sep)
                 r += 1
-        a_ub = coo_matrix((vals, (rows, cols)), shape=(r, nv + nt)).tocsr()
-        cost = np.concatenate([np.zeros(nv), [w for _, w in terms]])
+        # Capsules sharing layers are stacked apart, so their boxes do not overlap:
+        # top_g <= y_n - up_n, bot_g >= y_n + down_n for the members n of capsule g, and
+        # top_B >= bot_A + gap for siblings A above B whose layers overlap.
+        gvars: dict[str, int] = {}
+        span: dict[str, tuple[int, int]] = {}
+        if self.grouped:
+            for n in nodes:
+                if n.startswith("dummy:"):
+                    continue
+                for g in self.gpath(n):
+                    if g not in gvars:
+                        gvars[g] = nv + nt + 2 * len(gvars)
+                    lo, hi = span.get(g, (comp.layer[n], comp.layer[n]))
+                    span[g] = (min(lo, comp.layer[n]), max(hi, comp.layer[n]))
+                    top, bot = gvars[g], gvars[g] + 1
+                    rows += [r, r, r + 1, r + 1]
+                    cols += [top, idx[n], idx[n], bot]
+                    vals += [1.0, -1.0, 1.0, -1.0]
+                    rhs += [-self.ext[n][2], -self.ext[n][3]]
+                    r += 2
+            gap = _TRACK_GAP + 2 * extra_v
+            names = list(gvars)
+            for i, ga in enumerate(names):
+                for gb in names[i + 1:]:
+                    if ga.startswith("#") and gb.startswith("#"):
+                        continue  # plain nodes: the layer separation suffices
+                    pa, pb = ga.rsplit(".", 1)[0] if "." in ga else "", \
+                        gb.rsplit(".", 1)[0] if "." in gb else ""
+                    if pa != pb:
+                        continue
+                    (a0, a1), (b0, b1) = span[ga], span[gb]
+                    if a1 < b0 or b1 < a0:
+                        continue
+                    upper, lower = (ga, gb) if self.rank[ga] <= self.rank[gb] else (gb, ga)
+                    rows += [r, r]
+                    cols += [gvars[upper] + 1, gvars[lower]]
+                    vals += [1.0, -1.0]
+                    rhs.append(-gap)
+                    r += 1
+        nx_ = nv + nt + 2 * len(gvars)
+        a_ub = coo_matrix((vals, (rows, cols)), shape=(r, nx_)).tocsr()
+        cost = np.concatenate([np.zeros(nv), [w for _, w in terms], np.zeros(2 * len(gvars))])
         bounds: list[tuple[float | None, float | None]] = (
-            [(None, None)] * nv + [(0.0, None)] * nt)
+            [(None, None)] * nv + [(0.0, None)] * nt + [(None, None)] * (2 * len(gvars)))
         bounds[idx[comp.root]] = (0.0, 0.0)
         res = linprog(cost, A_ub=a_ub, b_ub=np.asarray(rhs), bounds=bounds, method="highs")
         if res.status != 0:  # cannot happen for a consistent ordering; stack the layers
@@ -680,11 +751,8 @@ class _Layouter:
         extra_v = self.group_margin + (0.04 if depth else 0.0)
         bond_paths: dict[str, list[Point]] = {}
         rows_out: list[list[str]] = []
-        y0 = 0.0
-        width = 0.0
-        for ci, comp in enumerate(comps):
-            if ci:
-                y0 += _ROW_GAP + 2 * extra_v
+        laid: list[tuple[_Comp, float, float, list[str]]] = []  # comp, width, height, bonds
+        for comp in comps:
             self.layer(comp)
             self.order(comp)
             src = next((s for s, a in anchor.items()
@@ -699,8 +767,10 @@ class _Layouter:
                 for n in real:
                     self.arrange(n, comp, sats[n], sensors_on, src, shifts[n], caps[n])
                 self.place(comp, extra_v)
-            y0, w = self._wrap(comp, y0, extra_v, bond_paths, rows_out)
-            width = max(width, w)
+            before = set(bond_paths)
+            h, w = self._wrap(comp, 0.0, extra_v, bond_paths, rows_out)
+            laid.append((comp, w, h, [b for b in bond_paths if b not in before]))
+        width = self._pack(laid, bond_paths, extra_v)
         for b in bg.bonds:  # satellite bonds
             if b.name not in bond_paths:
                 bt, bh = self.boxes[b.tail.element], self.boxes[b.head.element]
@@ -712,6 +782,33 @@ class _Layouter:
         height = max((b.y + b.h / 2 for b in boxes.values()), default=0.0) + extra_v
         width = max([width] + [b.x + b.w / 2 for b in boxes.values()])
         return _Layout(boxes, bond_paths, self.signal_paths, rows_out, width, height)
+
+    def _pack(self, laid: list[tuple[_Comp, float, float, list[str]]],
+              bond_paths: dict[str, list[Point]], extra_v: float) -> float:
+        """Place the parts of a model that are not connected: the largest first, then
+        the others side by side in shelves below it, as wide as the largest."""
+        order = sorted(range(len(laid)), key=lambda i: -len(laid[i][0].nodes))
+        limit = max([6.0] + [laid[i][1] for i in order[:1]])
+        gap = _ROW_GAP + 2 * extra_v
+        x = y = shelf = 0.0
+        width = 0.0
+        for k, i in enumerate(order):
+            comp, w, h, bonds = laid[i]
+            if k and x > 0.0 and x + w > limit:
+                x, y, shelf = 0.0, y + shelf + gap, 0.0
+            keys = [n for lay in comp.layers for n in lay]
+            keys += [m for n in keys if n in self.rel for m in self.rel[n]]
+            for key in keys:
+                self.boxes[key].x += x
+                self.boxes[key].y += y
+            for b in bonds:
+                bond_paths[b] = [(px + x, py + y) for px, py in bond_paths[b]]
+            width = max(width, x + w)
+            shelf = max(shelf, h)
+            x += w + 2 * gap
+            if k == 0:  # the largest part has the first shelf to itself
+                x, y, shelf = 0.0, y + shelf + gap, 0.0
+        return width
 
     def _wrap(self, comp: _Comp, y0: float, extra_v: float,
               bond_paths: dict[str, list[Point]], rows_out: list[list[str]]
@@ -799,12 +896,12 @@ class _Layouter:
                      ) -> dict[tuple[str, str], float]:
         """The angle (from horizontal) at which each skeleton segment meets node ``n``.
 
-        Segments on one side of a node are kept within +-40 degrees and at least 36
+        Segments on one side of a node are kept within +-40 degrees and at least 38
         degrees apart, so their ends, half-arrows and strokes stay distinct and the space
         above and below the node is left to its satellites.
         """
         out: dict[tuple[str, str], float] = {}
-        lim, gap = math.radians(40.0), math.radians(36.0)
+        lim, gap = math.radians(40.0), math.radians(38.0)
         for lay in comp.layers:
             for n in lay:
                 if n.startswith("dummy:"):
@@ -842,7 +939,7 @@ class _Layouter:
         for node, other, flip in ((ba, c, 1.0), (bc, a, -1.0)):
             key = (node.key, other)
             th = angle.get(key)
-            if th is None or abs(th - nat * flip) < math.radians(2.0):
+            if th is None or abs(th - nat * flip) < math.radians(0.5):
                 ends.append(None)
                 continue
             reach = max(node.w, node.h) / 2 + 0.2

@@ -22,7 +22,7 @@ from bg_core.draw import draw_bond_graph, element_label, plot_signals
 from bg_core.equations import derive_state_equations
 from bg_core.examples import load_example, rlc_ladder
 from bg_core.exceptions import BondGraphWarning, DataError
-from bg_core.io import load_model, loads_model
+from bg_core.io import MODEL_DIR, load_model, loads_model
 from bg_core.simulate import SimulationResult, simulate
 from bg_core.types import Causality
 
@@ -150,10 +150,9 @@ CAR = textwrap.dedent("""
     v = { type = "Df", at = "car", unit = "m/s" }
 """)
 
-EMU = Path(__file__).resolve().parents[2] / "data" / "models" / "emu_traction.toml"
-MODEL_NAMES = ["dc_motor", "two_tank", "ladder_12", "two_branches", "motor_car"]
-if EMU.is_file():  # the shipped EMU model, once it exists
-    MODEL_NAMES.append("emu_traction")
+# Every model shipped in data/models (the EMU models among them) and the ones above.
+SHIPPED = sorted(p.stem for p in MODEL_DIR.glob("*.toml"))
+MODEL_NAMES = ["ladder_12", "two_branches", "motor_car", *SHIPPED]
 
 
 @pytest.fixture(scope="module")
@@ -172,11 +171,6 @@ def motor_car(tmp_path_factory: pytest.TempPathFactory):
     return load_model(d / "car.toml")
 
 
-def models():
-    return {"dc_motor": load_example("dc_motor"), "two_tank": load_example("two_tank"),
-            "ladder_12": rlc_ladder(12)}
-
-
 @pytest.fixture(scope="module")
 def drawn(capsule_model, motor_car):
     """Each model with its causality and drawing, made on first use."""
@@ -184,10 +178,10 @@ def drawn(capsule_model, motor_car):
 
     def get(name):
         if name not in cache:
-            if name == "emu_traction":
-                bg = load_model(EMU)
+            if name in SHIPPED:
+                bg = load_model(MODEL_DIR / f"{name}.toml")
             else:
-                bg = {**models(), "two_branches": capsule_model,
+                bg = {"ladder_12": rlc_ladder(12), "two_branches": capsule_model,
                       "motor_car": motor_car}[name]
             ca = assign_causality(bg)
             cache[name] = (bg, ca, draw_bond_graph(bg, ca))
@@ -275,7 +269,7 @@ def test_dc_motor_labels_in_svg_text(tmp_path):
 
 @pytest.mark.parametrize("name", ["two_tank", "ladder_12"])
 def test_every_element_label_in_svg_text(tmp_path, name):
-    bg = models()[name]
+    bg = load_example(name) if name != "ladder_12" else rlc_ladder(12)
     out = tmp_path / f"{name}.svg"
     draw_bond_graph(bg, path=out)
     texts = svg_texts(out)
@@ -443,7 +437,8 @@ def test_bonds_meet_an_element_at_distinct_angles(drawn, name):
                 assert gap >= 35.0, f"{name}: {b1} and {b2} meet {n} {gap:.0f} deg apart"
 
 
-@pytest.mark.parametrize("name", ["two_branches", "motor_car"])
+@pytest.mark.parametrize("name", ["two_branches", "motor_car",
+                                  *(m for m in SHIPPED if "emu" in m)])
 def test_capsule_boxes_do_not_overlap(drawn, name):
     _, _, fig = drawn(name)
     renderer = fig.canvas.get_renderer()
