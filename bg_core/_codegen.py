@@ -48,7 +48,7 @@ from bg_core.exceptions import SimulationError
 __all__ = ["ModelCode", "generate_model_code", "equations_fingerprint", "SIMD_FUNCTIONS"]
 
 #: Bump when the generated code changes meaning (it is part of the cache key).
-CODEGEN_VERSION = "9"
+CODEGEN_VERSION = "10"
 
 #: libm functions that glibc's libmvec provides SIMD variants of (x86-64, glibc >= 2.35);
 #: each is declared ``#pragma omp declare simd`` so gcc may call the vector variant.
@@ -120,7 +120,7 @@ class _Printer(C99CodePrinter):
     """C99 printer for lane code: branch-free helpers, exact double literals."""
 
     def __init__(self) -> None:
-        super().__init__({"strict": True})
+        super().__init__({"strict": True, "order": "none"})
         self.used: set[str] = set()
 
     # numbers ---------------------------------------------------------------
@@ -322,28 +322,46 @@ def _check_free(exprs: Iterable[sympy.Expr], allowed: set[sympy.Symbol], what: s
 # ----------------------------------------------------------------------------------
 
 
-def _breakpoints(exprs: Iterable[sympy.Expr], syms: _Syms) -> list[sympy.Expr]:
-    """Times (expressions of the parameters) where a condition on ``t`` alone switches."""
+def _linear_root(diff: sympy.Expr, t: sympy.Symbol) -> sympy.Expr | None:
+    """The root of ``diff`` if it is linear in ``t`` with coefficients free of ``t``."""
+    diff = sympy.expand(diff)
+    if t not in diff.free_symbols or not diff.is_polynomial(t):
+        return None
+    poly = sympy.Poly(diff, t)
+    if poly.degree() != 1:
+        return None
+    a, b = poly.all_coeffs()
+    if t in a.free_symbols or t in b.free_symbols:
+        return None
+    return sympy.simplify(-b / a)
+
+
+def _breakpoints(dag: _Dag, syms: _Syms) -> list[sympy.Expr]:
+    """Times (expressions of the parameters) where a condition on ``t`` alone switches.
+
+    Conditions are looked for in every definition of the equations' DAG: comparisons,
+    ``sign``/``abs``/``Heaviside`` arguments and pairs of ``min``/``max`` arguments.  A
+    condition counts when, with the state-free definitions expanded, it is linear in ``t``.
+    """
     xset = set(syms.x)
+    dep = _deps(dag.defs, xset)
+    full: dict[sympy.Basic, sympy.Basic] = {}
+    for s, g in dag.defs:
+        if not dep[s]:
+            full[s] = g.xreplace(full)
     found: list[sympy.Expr] = []
     seen: set[sympy.Expr] = set()
 
     def consider(diff: sympy.Expr) -> None:
-        diff = sympy.expand(diff)
-        if diff.free_symbols & xset or syms.t not in diff.free_symbols:
+        fs = diff.free_symbols
+        if fs & xset or any(dep.get(f) for f in fs):
             return
-        poly = sympy.Poly(diff, syms.t) if diff.is_polynomial(syms.t) else None
-        if poly is None or poly.degree() != 1:
-            return
-        a, b = poly.all_coeffs()
-        if a.free_symbols & {syms.t} or b.free_symbols & {syms.t}:
-            return
-        tb = sympy.simplify(-b / a)
-        if tb not in seen:
-            seen.add(tb)
-            found.append(tb)
+        root = _linear_root(diff.xreplace(full), syms.t)
+        if root is not None and root not in seen and not (root.free_symbols - set(syms.p)):
+            seen.add(root)
+            found.append(root)
 
-    for e in exprs:
+    for e in [g for _, g in dag.defs] + list(dag.outs):
         for node in sympy.preorder_traversal(e):
             if isinstance(node, sympy.core.relational.Relational):
                 consider(node.lhs - node.rhs)
@@ -358,11 +376,124 @@ def _breakpoints(exprs: Iterable[sympy.Expr], syms: _Syms) -> list[sympy.Expr]:
 
 
 # ----------------------------------------------------------------------------------
+# The expression DAG: CSE, dependencies, derivatives by the chain rule
+# ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class _Dag:
+    """Definitions ``symbol = expr`` in evaluation order, and the final expressions."""
+
+    defs: tuple[tuple[sympy.Symbol, sympy.Expr], ...]
+    outs: tuple[sympy.Expr, ...]
+
+
+def _cse(exprs: Sequence[sympy.Expr], prefix: str) -> _Dag:
+    gen = sympy.numbered_symbols(prefix, real=True)
+    reps, red = sympy.cse(list(exprs), symbols=gen, order="none")
+    return _Dag(tuple(reps), tuple(red))
+
+
+def _deps(defs: Sequence[tuple[sympy.Symbol, sympy.Expr]], variables: set[sympy.Symbol]
+          ) -> dict[sympy.Basic, frozenset[sympy.Symbol]]:
+    """For each defined symbol, the variables it depends on (through the DAG)."""
+    dep: dict[sympy.Basic, frozenset[sympy.Symbol]] = {}
+    for s, g in defs:
+        d: set[sympy.Symbol] = set()
+        for f in g.free_symbols:
+            if f in variables:
+                d.add(f)
+            elif f in dep:
+                d |= dep[f]
+        dep[s] = frozenset(d)
+    return dep
+
+
+def _expr_deps(e: sympy.Expr, dep: dict[sympy.Basic, frozenset[sympy.Symbol]],
+               variables: set[sympy.Symbol]) -> set[sympy.Symbol]:
+    d: set[sympy.Symbol] = set()
+    for f in e.free_symbols:
+        if f in variables:
+            d.add(f)
+        elif f in dep:
+            d |= dep[f]
+    return d
+
+
+def _clean_derivative(e: sympy.Expr) -> sympy.Expr:
+    """Drop Dirac deltas (derivatives of jumps, zero almost everywhere)."""
+    if e.has(sympy.DiracDelta):
+        e = e.replace(lambda a: isinstance(a, sympy.DiracDelta), lambda a: sympy.S.Zero)
+    return e
+
+
+def _derivatives(dag: _Dag, syms: _Syms
+                 ) -> tuple[list[tuple[sympy.Symbol, sympy.Expr]],
+                            list[tuple[int, int, sympy.Expr]], list[sympy.Expr]]:
+    """Forward-mode derivatives on the DAG: ``df/dx`` (nonzero entries) and ``df/dt``.
+
+    Every definition ``c = g(...)`` gets, per variable ``v`` it depends on, a derivative
+    ``d = dg/dv + sum_m dg/dc_m * dc_m/dv``; only small expressions are differentiated.
+
+    Returns
+    -------
+    tuple
+        New definitions (the derivatives), Jacobian entries ``(i, j, expr)`` and ``df/dt``.
+    """
+    variables = {*syms.x, syms.t}
+    dep = _deps(dag.defs, variables)
+    D: dict[tuple[sympy.Basic, sympy.Symbol], sympy.Expr] = {}
+    new: list[tuple[sympy.Symbol, sympy.Expr]] = []
+    counter = 0
+
+    def d_of(g: sympy.Expr, v: sympy.Symbol) -> sympy.Expr:
+        terms = []
+        for f in g.free_symbols:
+            if f == v:
+                terms.append(sympy.diff(g, f))
+            elif v in dep.get(f, ()):
+                dd = D.get((f, v))
+                if dd is not None:
+                    terms.append(sympy.diff(g, f) * dd)
+        return _clean_derivative(sympy.Add(*terms)) if terms else sympy.S.Zero
+
+    for s, g in dag.defs:
+        for v in sorted(dep[s], key=str):
+            d = d_of(g, v)
+            if d == 0:
+                continue
+            if d.is_Symbol or d.is_Number:
+                D[(s, v)] = d
+            else:
+                ds = sympy.Symbol(f"d{counter}", real=True)
+                counter += 1
+                new.append((ds, d))
+                D[(s, v)] = ds
+    entries: list[tuple[int, int, sympy.Expr]] = []
+    ft: list[sympy.Expr] = []
+    for i, f in enumerate(dag.outs):
+        fdep = _expr_deps(f, dep, variables)
+        for j, xj in enumerate(syms.x):
+            if xj in fdep:
+                d = d_of(f, xj)
+                if d != 0:
+                    entries.append((i, j, d))
+        ft.append(d_of(f, syms.t) if syms.t in fdep else sympy.S.Zero)
+    bad = (sympy.Derivative, sympy.Subs, sympy.re, sympy.im, sympy.DiracDelta)
+    for e in [g for _, g in new] + [d for _, _, d in entries] + ft:
+        if any(e.has(b) for b in bad):
+            raise SimulationError("the symbolic Jacobian holds unevaluated derivatives")
+    return new, entries, ft
+
+
+# ----------------------------------------------------------------------------------
 # Emission
 # ----------------------------------------------------------------------------------
 
 
-def _loads(used: set[sympy.Symbol], syms: _Syms, lane: bool) -> list[str]:
+def _loads(used: set[sympy.Basic], syms: _Syms, qindex: dict[sympy.Basic, int],
+           lane: bool) -> list[str]:
+    """Load ``T``, states, parameters and derived quantities the code uses."""
     lines = []
     if syms.t in used:
         lines.append("const double T = tt[l];" if lane else "const double T = t;")
@@ -374,39 +505,57 @@ def _loads(used: set[sympy.Symbol], syms: _Syms, lane: bool) -> list[str]:
         if s in used:
             lines.append(f"const double {s.name} = p[{j}*W + l];" if lane
                          else f"const double {s.name} = p[{j}];")
-    for k, s in enumerate(syms.q):
+    for s, j in qindex.items():
         if s in used:
-            j = len(syms.p) + k
-            lines.append(f"const double {s.name} = p[{j}*W + l];" if lane
-                         else f"const double {s.name} = p[{j}];")
+            lines.append(f"const double {s} = p[{j}*W + l];" if lane
+                         else f"const double {s} = p[{j}];")
+    return lines
+
+
+def _emit(printer: _Printer, defs: Sequence[tuple[sympy.Symbol, sympy.Expr]],
+          targets: Sequence[tuple[str, sympy.Expr]], syms: _Syms,
+          qindex: dict[sympy.Basic, int], lane: bool) -> list[str]:
+    """Loads, the definitions the targets need (in order) and the assignments."""
+    need: set[sympy.Basic] = set()
+    for _, e in targets:
+        need |= e.free_symbols
+    kept: list[tuple[sympy.Symbol, sympy.Expr]] = []
+    for s, g in reversed(defs):
+        if s in need:
+            kept.append((s, g))
+            need |= g.free_symbols
+    kept.reverse()
+    lines = _loads(need, syms, qindex, lane)
+    lines += [f"const double {s.name} = {printer.doprint(g)};" for s, g in kept]
+    lines += [f"{tgt} = {printer.doprint(e)};" for tgt, e in targets]
     return lines
 
 
 def _body(printer: _Printer, exprs: Sequence[sympy.Expr], targets: Sequence[str],
           syms: _Syms, lane: bool) -> list[str]:
-    """Loads, CSE temporaries and assignments ``targets[k] = exprs[k]``."""
+    """CSE of small expression lists (breakpoints) and their assignments."""
     if not exprs:
         return []
-    gen = sympy.numbered_symbols("c", real=True)
-    reps, red = sympy.cse(list(exprs), symbols=gen, order="none")
-    used: set[sympy.Symbol] = set()
-    for _, e in reps:
-        used |= e.free_symbols
-    for e in red:
-        used |= e.free_symbols
-    lines = _loads(used, syms, lane)
-    for s, e in reps:
-        lines.append(f"const double {s.name} = {printer.doprint(e)};")
-    for tgt, e in zip(targets, red, strict=True):
-        lines.append(f"{tgt} = {printer.doprint(e)};")
-    return lines
+    dag = _cse(exprs, "c")
+    return _emit(printer, dag.defs, list(zip(targets, dag.outs, strict=True)), syms, {}, lane)
 
 
-def _clean_derivative(e: sympy.Expr) -> sympy.Expr:
-    """Drop Dirac deltas (derivatives of jumps, zero almost everywhere)."""
-    if e.has(sympy.DiracDelta):
-        e = e.replace(lambda a: isinstance(a, sympy.DiracDelta), lambda a: sympy.S.Zero)
-    return e
+def _hoist(defs: Sequence[tuple[sympy.Symbol, sympy.Expr]], outs: Sequence[sympy.Expr],
+           pure: set[sympy.Basic], hoister: _Hoister
+           ) -> tuple[list[tuple[sympy.Symbol, sympy.Expr]],
+                      list[tuple[sympy.Symbol, sympy.Expr]], list[sympy.Expr]]:
+    """Split definitions into parameter-only ones (computed once per segment) and the
+    rest; group parameter factors in the rest.  ``pure`` grows with the moved symbols."""
+    derived: list[tuple[sympy.Symbol, sympy.Expr]] = []
+    lane: list[tuple[sympy.Symbol, sympy.Expr]] = []
+    for s, g in defs:
+        if g.free_symbols <= pure:
+            derived.append((s, g))
+            pure.add(s)
+        else:
+            lane.append((s, g))
+    lane = [(s, hoister(g)) for s, g in lane]
+    return derived, lane, [hoister(e) for e in outs]
 
 
 class _Hoister:
@@ -417,7 +566,7 @@ class _Hoister:
     their functions.  Numeric factors join the parameter group of a product or sum.
     """
 
-    def __init__(self, params: set[sympy.Symbol]) -> None:
+    def __init__(self, params: set[sympy.Basic]) -> None:
         self.params = params
         self.defs: list[tuple[sympy.Symbol, sympy.Expr]] = []
         self.index: dict[sympy.Expr, sympy.Symbol] = {}
@@ -447,25 +596,6 @@ class _Hoister:
                 return e.func(self._q(e.func(*group)), *rest)
             return e.func(*group, *rest)
         return e.func(*[self(a) for a in e.args])
-
-
-def _derivatives(rhs: list[sympy.Expr], syms: _Syms
-                 ) -> tuple[list[tuple[int, int, sympy.Expr]], list[sympy.Expr]]:
-    """Nonzero Jacobian entries ``(i, j, df_i/dx_j)`` and ``df/dt``."""
-    entries: list[tuple[int, int, sympy.Expr]] = []
-    for i, e in enumerate(rhs):
-        for j, xj in enumerate(syms.x):
-            if xj in e.free_symbols:
-                d = _clean_derivative(sympy.diff(e, xj))
-                if d != 0:
-                    entries.append((i, j, d))
-    ft = [_clean_derivative(sympy.diff(e, syms.t)) if syms.t in e.free_symbols
-          else sympy.Integer(0) for e in rhs]
-    bad = (sympy.Derivative, sympy.Subs, sympy.re, sympy.im)
-    for e in [d for _, _, d in entries] + ft:
-        if any(e.has(b) for b in bad):
-            raise SimulationError("the symbolic Jacobian holds unevaluated derivatives")
-    return entries, ft
 
 
 def _sparse_lu(n: int, pattern: set[tuple[int, int]], limit: int) -> list[str] | None:
@@ -534,6 +664,11 @@ def generate_model_code(eqs: StateEquations, *, lanes: int, jacobian: bool = Tru
                         sparse_lu_limit: int = 20000) -> ModelCode:
     """Generate the model-specific C code of a batch kernel.
 
+    The right-hand side (inputs substituted) goes through common-subexpression
+    elimination once; the Jacobian and ``df/dt`` are derived on that DAG by the chain
+    rule; definitions that depend on parameters only move to ``bgk_derive``, evaluated
+    once per lane and parameter segment.
+
     Parameters
     ----------
     eqs : StateEquations
@@ -569,55 +704,68 @@ def generate_model_code(eqs: StateEquations, *, lanes: int, jacobian: bool = Tru
     _check_free(rhs, allowed, "state equations", eqs.name)
     _check_free(out, allowed, "outputs", eqs.name)
     nx, npar, ny = len(syms.x), len(syms.p), len(out)
-    brk = _breakpoints(rhs, syms)
-    for b in brk:
-        _check_free([b], set(syms.p), "breakpoints", eqs.name)
 
+    dag = _cse(rhs, "c")
+    brk = _breakpoints(dag, syms)
+    odag = _cse(out, "o")
+    dnew: list[tuple[sympy.Symbol, sympy.Expr]] = []
     entries: list[tuple[int, int, sympy.Expr]] = []
     ft: list[sympy.Expr] = []
     symjac = False
     if jacobian and nx > 0:
         try:
-            entries, ft = _derivatives(rhs, syms)
+            dnew, entries, ft = _derivatives(dag, syms)
             symjac = True
         except Exception:  # noqa: BLE001 - any failure means: finite differences
             symjac = False
-    hoist = _Hoister(set(syms.p))
-    rhs_h = [hoist(e) for e in rhs]
-    jac_h = [hoist(e) for _, _, e in entries]
-    ft_h = [hoist(e) for e in ft]
-    out_h = [hoist(e) for e in out]
-    qsyms = tuple(q for q, _ in hoist.defs)
-    lsyms = _Syms(syms.t, syms.x, syms.p, qsyms)
+    pure: set[sympy.Basic] = set(syms.p)
+    hoister = _Hoister(pure)
+    finals = [*dag.outs, *(e for _, _, e in entries), *ft]
+    derived, lane_defs, finals_h = _hoist([*dag.defs, *dnew], finals, pure, hoister)
+    oderived, olane, outs_h = _hoist(list(odag.defs), list(odag.outs), pure, hoister)
+    derive_all = [*derived, *oderived, *hoister.defs]
+    qindex = {q: npar + k for k, (q, _) in enumerate(derive_all)}
+    f_h = finals_h[:nx]
+    jac_h = finals_h[nx:nx + len(entries)]
+    ft_h = finals_h[nx + len(entries):]
 
     printer = _Printer()
     body: list[str] = []
     try:
-        lines = _body(printer, rhs_h, [f"dx[{i}*W + l]" for i in range(nx)], lsyms, True)
+        lines = _emit(printer, lane_defs, [(f"dx[{i}*W + l]", e) for i, e in enumerate(f_h)],
+                      syms, qindex, True)
         body += ["void bgk_rhs(const double *restrict tt, const double *restrict x,",
                  "             const double *restrict p, double *restrict dx) {",
-                 "  for (int l = 0; l < W; l++) {", *("    " + s for s in lines), "  }", "}"]
-        dlines = _body(printer, [e for _, e in hoist.defs],
-                       [f"q[{npar + k}]" for k in range(len(hoist.defs))], syms, False)
+                 "  for (int l = 0; l < W; l++) {", *("    " + x for x in lines), "  }", "}"]
+        dl = ["for (int j = 0; j < NP; j++) q[j] = p[j];"]
+        used: set[sympy.Basic] = set()
+        for _, g in derive_all:
+            used |= g.free_symbols
+        dl += _loads(used & set(syms.p), syms, {}, False)
+        for q, g in derive_all:
+            dl.append(f"const double {q} = {printer.doprint(g)};")
+            dl.append(f"q[{qindex[q]}] = {q};")
         body += ["void bgk_derive(const double *restrict p, double *restrict q) {",
-                 "  for (int j = 0; j < NP; j++) q[j] = p[j];",
-                 *("  " + s for s in dlines), "}"]
-        olines = _body(printer, out_h, [f"y[{k}]" for k in range(ny)], lsyms, False)
-        plines = _body(printer, out_h, [f"y[{k}*W + l]" for k in range(ny)], lsyms, True)
+                 *("  " + x for x in dl), "}"]
+        olines = _emit(printer, olane, [(f"y[{k}]", e) for k, e in enumerate(outs_h)],
+                       syms, qindex, False)
+        plines = _emit(printer, olane, [(f"y[{k}*W + l]", e) for k, e in enumerate(outs_h)],
+                       syms, qindex, True)
         blines = _body(printer, brk, [f"b[{k}]" for k in range(len(brk))], syms, False)
     except Exception as err:  # the printer refuses a construct
         raise SimulationError(f"model {eqs.name!r}: cannot generate C: {err}") from err
     splu: list[str] | None = None
     if symjac:
         try:
-            jl = _body(printer, [*rhs_h, *jac_h, *ft_h],
-                       [f"f[{i}*W + l]" for i in range(nx)]
-                       + [f"J[({i}*NX + {j})*W + l]" for i, j, _ in entries]
-                       + [f"ft[{i}*W + l]" for i in range(nx)], lsyms, True)
+            targets = ([(f"f[{i}*W + l]", e) for i, e in enumerate(f_h)]
+                       + [(f"J[({i}*NX + {j})*W + l]", e)
+                          for (i, j, _), e in zip(entries, jac_h, strict=True)]
+                       + [(f"ft[{i}*W + l]", e) for i, e in enumerate(ft_h)])
+            jl = _emit(printer, lane_defs, targets, syms, qindex, True)
             body += ["void bgk_jac(const double *restrict tt, const double *restrict x,",
                      "             const double *restrict p, double *restrict f,",
                      "             double *restrict J, double *restrict ft) {",
-                     "  for (int l = 0; l < W; l++) {", *("    " + s for s in jl), "  }", "}"]
+                     "  for (int l = 0; l < W; l++) {", *("    " + x for x in jl), "  }", "}"]
             splu = _sparse_lu(nx, {(i, j) for i, j, _ in entries}, sparse_lu_limit)
         except Exception:  # noqa: BLE001 - the printer refuses a derivative
             symjac = False
@@ -627,27 +775,24 @@ def generate_model_code(eqs: StateEquations, *, lanes: int, jacobian: bool = Tru
                  "             double *restrict J, double *restrict ft) {",
                  "  (void)tt; (void)x; (void)p; (void)f; (void)J; (void)ft;", "}"]
         splu = None
+    has_splu = splu is not None
     if splu is None:
         splu = ["void bgk_lu(const double *restrict J, const double *restrict hinv,",
                 "            double *restrict E, double *restrict dinv, double *restrict ok) {",
                 "  (void)J; (void)hinv; (void)E; (void)dinv; (void)ok;", "}",
                 "void bgk_sol(const double *restrict E, const double *restrict dinv,",
                 "             double *restrict b) {", "  (void)E; (void)dinv; (void)b;", "}"]
-        has_splu = False
-    else:
-        has_splu = True
     body += splu
     body += ["void bgk_out1(double t, const double *restrict x,",
              "              const double *restrict p, double *restrict y) {",
-             "  (void)t; (void)x; (void)p; (void)y;",
-             *("  " + s for s in olines), "}"]
+             "  (void)t; (void)x; (void)p; (void)y;", *("  " + x for x in olines), "}"]
     body += ["void bgk_out(const double *restrict tt, const double *restrict x,",
              "             const double *restrict p, double *restrict y) {",
              "  (void)tt; (void)x; (void)p; (void)y;",
-             "  for (int l = 0; l < W; l++) {", *("    " + s for s in plines), "  }", "}"]
+             "  for (int l = 0; l < W; l++) {", *("    " + x for x in plines), "  }", "}"]
     body += ["void bgk_brk1(const double *restrict p, double *restrict b) {",
-             "  (void)p; (void)b;", *("  " + s for s in blines), "}"]
-    nq = npar + len(hoist.defs)
+             "  (void)p; (void)b;", *("  " + x for x in blines), "}"]
+    nq = npar + len(derive_all)
     src: list[str] = [
         f"/* bg-prognosis batch kernel for model {eqs.name!r}; generated, do not edit */",
         "#include <math.h>",
