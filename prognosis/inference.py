@@ -732,13 +732,10 @@ def _log_factors(
 ) -> tuple[list[_Factor], float]:
     factors: list[_Factor] = []
     constant = 0.0
+    logs = net.cached_engine("log-cpds", lambda: _log_tables(net))
     with np.errstate(divide="ignore"):
         for node in net.nodes:
-            cpd = net.cpd(node)
-            scope = (node, *cpd.parents)
-            table = np.log(cpd.values).reshape(
-                (len(cpd.states), *(len(s) for s in cpd.parent_states))
-            )
+            scope, table = logs[node]
             index = tuple(net.states[v].index(hard[v]) if v in hard else slice(None) for v in scope)
             table = table[index]
             kept = tuple(v for v in scope if v not in hard)
@@ -749,6 +746,16 @@ def _log_factors(
         for node, likelihood in soft.items():
             factors.append(((node,), np.log(np.asarray(likelihood, dtype=float))))
     return factors, constant
+
+
+def _log_tables(net: PrognosisNetwork) -> dict[str, _Factor]:
+    tables: dict[str, _Factor] = {}
+    with np.errstate(divide="ignore"):
+        for node in net.nodes:
+            cpd = net.cpd(node)
+            shape = (len(cpd.states), *(len(s) for s in cpd.parent_states))
+            tables[node] = ((node, *cpd.parents), np.log(cpd.values).reshape(shape))
+    return tables
 
 
 def _combine(factors: Sequence[_Factor], net: PrognosisNetwork) -> _Factor:
@@ -803,7 +810,13 @@ def _max_product_mpe(
     net: PrognosisNetwork, hard: Mapping[str, str], soft: Mapping[str, tuple[float, ...]]
 ) -> tuple[dict[str, str], float]:
     factors, constant = _log_factors(net, hard, soft)
-    order = _elimination_order(factors, net)
+    orders = net.cached_engine("mpe-orders", dict)
+    key = (frozenset(hard), frozenset(soft))
+    if key not in orders:  # the order depends only on which nodes are observed
+        if len(orders) > 256:
+            orders.clear()
+        orders[key] = _elimination_order(factors, net)
+    order = orders[key]
     traceback: list[tuple[str, tuple[str, ...], np.ndarray]] = []
     log_max = _eliminate(factors, order, net, traceback)
     log_evidence = _eliminate(factors, order, net, None)
@@ -824,10 +837,19 @@ def _eliminate(
     traceback: list[tuple[str, tuple[str, ...], np.ndarray]] | None,
 ) -> float:
     """Eliminate ``order`` by max (``traceback`` given) or by log-sum-exp; return log value."""
-    pool = list(factors)
+    pool: dict[int, _Factor] = dict(enumerate(factors))
+    buckets: dict[str, set[int]] = {}
+    for key, (variables, _) in pool.items():
+        for v in variables:
+            buckets.setdefault(v, set()).add(key)
+    next_key = len(pool)
     for variable in order:
-        touching = [f for f in pool if variable in f[0]]
-        pool = [f for f in pool if variable not in f[0]]
+        keys = sorted(buckets.pop(variable, ()))
+        for k in keys:
+            for v in pool[k][0]:
+                if v != variable:
+                    buckets[v].discard(k)
+        touching = [pool.pop(k) for k in keys]
         scope, table = _combine(touching, net)
         axis = scope.index(variable)
         rest = scope[:axis] + scope[axis + 1 :]
@@ -842,8 +864,11 @@ def _eliminate(
                     safe + np.log(np.sum(np.exp(table - safe), axis=axis, keepdims=True)),
                     axis=axis,
                 )
-        pool.append((rest, reduced))
-    return float(sum(float(np.asarray(table)) for _, table in pool))
+        pool[next_key] = (rest, reduced)
+        for v in rest:
+            buckets[v].add(next_key)
+        next_key += 1
+    return float(sum(float(np.asarray(table)) for _, table in pool.values()))
 
 
 # ---------------------------------------------------------------------------------------

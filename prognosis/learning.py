@@ -60,6 +60,8 @@ logger = logging.getLogger(__name__)
 RATE_UNIT_HOURS: float = 1e6
 
 ResidualModel = Literal["table", "noisy-or", "hybrid"]
+_EM_MAX_ITER = 500
+_EM_TOL = 1e-10
 _RESIDUAL_MODELS = ("table", "noisy-or", "hybrid")
 
 
@@ -296,8 +298,8 @@ def fit_noisy_or(
     residual: str,
     *,
     pseudo_counts: tuple[float, float] = (1.0, 1.0),
-    max_iter: int = 500,
-    tol: float = 1e-10,
+    max_iter: int = _EM_MAX_ITER,
+    tol: float = _EM_TOL,
 ) -> NoisyOrFit:
     """Fit a noisy-OR-with-leak model of one residual by expectation-maximisation.
 
@@ -361,27 +363,47 @@ def fit_noisy_or(
        Systems* 21, 2006 (EM for noisy-OR parameters).
     """
     structure = validate_structure(structure)
-    parents, _, alarm, causes = _noisy_or_setup(structure, residual)
+    parents, _, _, _ = _noisy_or_setup(structure, residual)
     a, b = (float(x) for x in pseudo_counts)
     if not (math.isfinite(a) and math.isfinite(b)) or a < 0 or b < 0:
         raise NetworkSpecificationError(
             f"noisy-OR of residual '{residual}': pseudo_counts {pseudo_counts!r}; expected two "
             "finite numbers >= 0"
         )
-    table = check_campaign_data(structure, data)
+    table = check_campaign_data(structure, data, nodes=(residual, *parents))
+    return _fit_noisy_or(structure, table, residual, a, b, max_iter, tol)
 
-    # Distinct patterns: which causes are active, and whether the alarm fired.
+
+def _fit_noisy_or(
+    structure: nx.DiGraph,
+    table: pd.DataFrame,
+    residual: str,
+    a: float,
+    b: float,
+    max_iter: int,
+    tol: float,
+) -> NoisyOrFit:
+    """EM of :func:`fit_noisy_or` on a validated structure and a checked table."""
+    parents, _, alarm, causes = _noisy_or_setup(structure, residual)
+    # Distinct patterns: which causes are active, and whether the alarm fired.  The
+    # checked table's columns are categorical over the node's states, so codes index
+    # states.
     cause_index = {cause: i for i, cause in enumerate(causes)}
     active = np.zeros((len(table), len(causes)), dtype=bool)
     for parent in parents:
-        column = table[parent].to_numpy()
-        for state in structure.nodes[parent]["states"]:
+        codes = table[parent].cat.codes.to_numpy()
+        for k, state in enumerate(structure.nodes[parent]["states"]):
             if (parent, state) in cause_index:
-                active[:, cause_index[(parent, state)]] = column == state
-    fired = (table[residual].to_numpy() == alarm).astype(np.int64)
-    patterns, inverse = np.unique(
-        np.column_stack([active.astype(np.int64), fired]), axis=0, return_inverse=True
-    )
+                active[:, cause_index[(parent, state)]] = codes == k
+    alarm_code = structure.nodes[residual]["states"].index(alarm)
+    fired = (table[residual].cat.codes.to_numpy() == alarm_code).astype(np.int64)
+    bits = np.column_stack([active.astype(np.int64), fired])
+    if bits.shape[1] < 63:  # one integer per row: a 1-D unique is much faster
+        weights_of_bits = 1 << np.arange(bits.shape[1], dtype=np.int64)
+        keys, inverse = np.unique(bits @ weights_of_bits, return_inverse=True)
+        patterns = (keys[:, None] >> np.arange(bits.shape[1])) & 1
+    else:
+        patterns, inverse = np.unique(bits, axis=0, return_inverse=True)
     weights = np.bincount(inverse.ravel(), minlength=len(patterns)).astype(float)
     pattern_active = patterns[:, :-1].astype(bool)
     pattern_fired = patterns[:, -1].astype(bool)
@@ -480,7 +502,11 @@ def noisy_or_cpd(structure: nx.DiGraph, fit: NoisyOrFit) -> TableCPD:
     .. [1] Pearl, J., *Probabilistic Reasoning in Intelligent Systems*, Morgan
        Kaufmann, 1988, section 4.3.2 (noisy-OR).
     """
-    structure = validate_structure(structure)
+    return _expand_noisy_or(validate_structure(structure), fit)
+
+
+def _expand_noisy_or(structure: nx.DiGraph, fit: NoisyOrFit) -> TableCPD:
+    """:func:`noisy_or_cpd` on a validated structure."""
     parents, nominal, alarm, causes = _noisy_or_setup(structure, fit.residual)
     if parents != fit.parents or alarm != fit.alarm_state or [c for c, _ in fit.links] != causes:
         raise NetworkSpecificationError(
@@ -594,6 +620,11 @@ def learn_network(
     residuals = [n for n in structure.nodes if structure.nodes[n]["layer"] == "residual"]
     models = _residual_models(residuals, residual_model)
 
+    a, b = (float(x) for x in noisy_or_pseudo_counts)
+    if not (math.isfinite(a) and math.isfinite(b)) or a < 0 or b < 0:
+        raise NetworkSpecificationError(
+            f"noisy_or_pseudo_counts {noisy_or_pseudo_counts!r}: expected two finite numbers >= 0"
+        )
     cpds: dict[str, TableCPD] = dict(component_prior_cpds(structure, failure_rates, horizon_hours))
     tabular = [
         n
@@ -614,8 +645,8 @@ def learn_network(
     for residual in residuals:
         if models[residual] == "table":
             continue
-        fit = fit_noisy_or(structure, table, residual, pseudo_counts=noisy_or_pseudo_counts)
-        expanded = noisy_or_cpd(structure, fit)
+        fit = _fit_noisy_or(structure, table, residual, a, b, _EM_MAX_ITER, _EM_TOL)
+        expanded = _expand_noisy_or(structure, fit)
         if models[residual] == "noisy-or":
             cpds[residual] = expanded
         else:

@@ -475,8 +475,10 @@ def _check_states(node: str, states: Any) -> tuple[str, ...]:
     return states
 
 
-def check_campaign_data(structure: nx.DiGraph, data: pd.DataFrame) -> pd.DataFrame:
-    """Check a tidy campaign table against a structure and normalise it to strings.
+def check_campaign_data(
+    structure: nx.DiGraph, data: pd.DataFrame, *, nodes: Iterable[str] | None = None
+) -> pd.DataFrame:
+    """Check a tidy campaign table against a structure and normalise its columns.
 
     Parameters
     ----------
@@ -486,12 +488,15 @@ def check_campaign_data(structure: nx.DiGraph, data: pd.DataFrame) -> pd.DataFra
         One row per simulated scenario, one column per node (other columns are
         ignored), values being state names.  Integer columns (for example residual
         flags 0/1) are read as their decimal text.
+    nodes : iterable of str, optional
+        Check and return only these nodes' columns (default: every node).
 
     Returns
     -------
     pandas.DataFrame
-        The node columns only, in node order, as Python strings, with a fresh
-        ``RangeIndex``.
+        The node columns only, in node order, with a fresh ``RangeIndex``; each column
+        is categorical with the node's states as its categories, in state order (so a
+        checked table passes this check again at almost no cost).
 
     Raises
     ------
@@ -504,8 +509,9 @@ def check_campaign_data(structure: nx.DiGraph, data: pd.DataFrame) -> pd.DataFra
     >>> import networkx as nx, pandas as pd
     >>> g = nx.DiGraph([("c", "R")])
     >>> nx.set_node_attributes(g, {"c": "component", "R": "residual"}, "layer")
-    >>> check_campaign_data(g, pd.DataFrame({"c": ["ok"], "R": [1]}))["R"].tolist()
-    ['1']
+    >>> checked = check_campaign_data(g, pd.DataFrame({"c": ["ok"], "R": [1]}))
+    >>> checked["R"].tolist(), list(checked["R"].cat.categories)
+    (['1'], ['0', '1'])
 
     References
     ----------
@@ -518,12 +524,19 @@ def check_campaign_data(structure: nx.DiGraph, data: pd.DataFrame) -> pd.DataFra
         )
     if len(data) == 0:
         raise NetworkSpecificationError("campaign data: the table has no rows")
-    columns: dict[str, list[str]] = {}
-    for node in structure.nodes:
+    wanted = set(structure.nodes) if nodes is None else {str(n) for n in nodes}
+    unknown_nodes = sorted(wanted - set(structure.nodes))
+    if unknown_nodes:
+        raise NetworkSpecificationError(
+            f"campaign data: '{unknown_nodes[0]}' is not a node of the structure"
+        )
+    columns: dict[str, Any] = {}
+    for node in (n for n in structure.nodes if n in wanted):
         if node not in data.columns:
             raise NetworkSpecificationError(
                 f"campaign data: no column for node '{node}'; expected one column per node"
             )
+        states = structure.nodes[node]["states"]
         column = data[node]
         if column.isna().any():
             row = int(np.flatnonzero(column.isna().to_numpy())[0])
@@ -531,6 +544,9 @@ def check_campaign_data(structure: nx.DiGraph, data: pd.DataFrame) -> pd.DataFra
                 f"campaign data, column '{node}': missing value in row {row}; "
                 "expected a state name in every row"
             )
+        if isinstance(column.dtype, pd.CategoricalDtype) and tuple(column.cat.categories) == states:
+            columns[node] = column.array  # already checked: no copy, no recoding
+            continue
         if pd.api.types.is_bool_dtype(column) or not (
             pd.api.types.is_integer_dtype(column)
             or pd.api.types.is_object_dtype(column)
@@ -539,17 +555,20 @@ def check_campaign_data(structure: nx.DiGraph, data: pd.DataFrame) -> pd.DataFra
         ):
             raise NetworkSpecificationError(
                 f"campaign data, column '{node}': dtype {column.dtype} cannot hold state "
-                f"names; expected strings from {structure.nodes[node]['states']}"
+                f"names; expected strings from {states}"
             )
-        text = [str(v) for v in column.tolist()]
-        states = structure.nodes[node]["states"]
-        unknown = sorted(set(text) - set(states))
+        values = pd.unique(column.to_numpy(dtype=object))
+        text = {v: str(v) for v in values}
+        unknown = sorted(set(text.values()) - set(states))
         if unknown:
             raise NetworkSpecificationError(
                 f"campaign data, column '{node}': unknown state {unknown[0]!r}; "
                 f"expected one of {states}"
             )
-        columns[node] = text
+        if any(k != t for k, t in text.items()):  # integers (or other objects) to text
+            column = column.map(text)
+        codes = pd.Index(states).get_indexer(column.to_numpy(dtype=object))
+        columns[node] = pd.Categorical.from_codes(codes, categories=list(states))
     return pd.DataFrame(columns)
 
 

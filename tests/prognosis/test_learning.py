@@ -453,6 +453,10 @@ LEARN_ERRORS = [
     (dict(failure_rates={}), r"^component 'a' has no failure rate"),
     (dict(horizon_hours=-5.0), r"^horizon -5\.0: expected a positive number"),
     (dict(prior_type="MLE"), r"^prior_type 'MLE' is unknown"),
+    (
+        dict(noisy_or_pseudo_counts=(1.0, -2.0)),
+        r"^noisy_or_pseudo_counts \(1\.0, -2\.0\): expected two finite numbers >= 0$",
+    ),
 ]
 
 

@@ -569,6 +569,20 @@ def test_campaign_data_errors(mutate, match):
         check_campaign_data(simple_structure(), mutate(df))
 
 
+def test_campaign_data_subset_and_recheck():
+    df = pd.DataFrame({"a": ["ok", "faulty"], "R": [0, 1]})
+    only = check_campaign_data(simple_structure(), df, nodes=["R"])
+    assert list(only.columns) == ["R"]
+    checked = check_campaign_data(simple_structure(), df)
+    assert list(checked["a"].cat.categories) == ["ok", "faulty"]
+    again = check_campaign_data(simple_structure(), checked)
+    assert again.equals(checked)
+    with pytest.raises(
+        NetworkSpecificationError, match=r"^campaign data: 'zz' is not a node of the structure$"
+    ):
+        check_campaign_data(simple_structure(), df, nodes=["zz"])
+
+
 def test_campaign_data_accepts_integer_flags_and_ignores_extra_columns():
     df = pd.DataFrame({"seed": [7, 8], "R": [0, 1], "a": ["ok", "faulty"]})
     out = check_campaign_data(simple_structure(), df)
