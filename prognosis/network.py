@@ -605,6 +605,9 @@ class PrognosisNetwork:
         that does not record layers.
     components, variables, residuals : tuple of str
         Nodes of each layer, in node order (empty when layers are unknown).
+    has_layers : bool
+        Whether every node has a known layer: ``True`` for networks built from a
+        layered structure or read from a file that records layers.
 
     Examples
     --------
@@ -632,7 +635,9 @@ class PrognosisNetwork:
         "components",
         "variables",
         "residuals",
+        "has_layers",
         "_index",
+        "_sealed",
     )
 
     def __init__(
@@ -674,6 +679,8 @@ class PrognosisNetwork:
         self.components = tuple(n for n in nodes if self.layers[n] == "component")
         self.variables = tuple(n for n in nodes if self.layers[n] == "variable")
         self.residuals = tuple(n for n in nodes if self.layers[n] == "residual")
+        self.has_layers = all(layer is not None for layer in self.layers.values())
+        self._sealed = True
 
     def __repr__(self) -> str:
         return (
@@ -684,22 +691,10 @@ class PrognosisNetwork:
 
     __hash__ = None  # type: ignore[assignment]  # holds a mutable engine cache
 
-    @property
-    def has_layers(self) -> bool:
-        """Whether every node has a known layer (a stored flag, no computation).
-
-        Returns
-        -------
-        bool
-            ``True`` for networks built from a layered structure or read from a file
-            that records layers.
-
-        Examples
-        --------
-        >>> _demo_network().has_layers
-        True
-        """
-        return all(layer is not None for layer in self.layers.values())
+    def __setattr__(self, name: str, value: Any) -> None:
+        if getattr(self, "_sealed", False):
+            raise AttributeError(f"PrognosisNetwork is read-only: cannot set {name!r}")
+        object.__setattr__(self, name, value)
 
     def cpd(self, node: str) -> TableCPD:
         """The conditional probability table of one node.

@@ -297,6 +297,8 @@ def test_network_records_layers_and_hides_its_constructor(builders):
         PrognosisNetwork(None, {})
     with pytest.raises(TypeError):
         hash(net)
+    with pytest.raises(AttributeError, match=r"PrognosisNetwork is read-only: cannot set 'name'"):
+        net.name = "other"
     with pytest.raises(NetworkSpecificationError, match=r"unknown node 'nope'"):
         net.cpd("nope")
     with pytest.raises(NetworkSpecificationError, match=r"node 'R00': unknown state '2'"):
