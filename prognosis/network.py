@@ -103,6 +103,12 @@ NOMINAL_STATES: Mapping[str, str] = MappingProxyType(
 # digits and "_" only).
 _NODE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*")
 _STATE_NAME = re.compile(r"[A-Za-z0-9_]+")
+# What each writer can carry through its reader: BIF splits states on commas and
+# whitespace and ends blocks at braces; XMLBIF rewrites anything but [A-Za-z0-9_].
+_WRITABLE_STATE = {
+    "bif": (re.compile(r"[^\s,;{}()\[\]|\"]+"), "no whitespace, quotes or ,;{}()[]|"),
+    "xmlbif": (_STATE_NAME, "letters, digits or '_'"),
+}
 _NETWORK_NAME = re.compile(r"[A-Za-z0-9_\-]+")
 
 _SUM_TOLERANCE = 1e-9
@@ -118,6 +124,8 @@ def _readonly(array: np.ndarray) -> np.ndarray:
 
 
 def _one_line(err: BaseException) -> str:
+    if isinstance(err, KeyError) and err.args:
+        return f"undeclared name {err.args[0]!r}"
     text = " ".join(str(err).split())
     return text if text else type(err).__name__
 
@@ -1240,11 +1248,12 @@ def save_network(
             raise NetworkSpecificationError(
                 f"network file '{path}': node name {node!r} cannot be written as {fmt.upper()}"
             )
+        pattern, expected = _WRITABLE_STATE[fmt]
         for state in net.states[node]:
-            if not _STATE_NAME.fullmatch(state):
+            if not pattern.fullmatch(state):
                 raise NetworkSpecificationError(
                     f"network file '{path}': node '{node}' state {state!r} cannot be "
-                    f"written as {fmt.upper()}; expected letters, digits or '_'"
+                    f"written as {fmt.upper()}; expected {expected}"
                 )
     model = net._model.copy()
     model.name = net.name if _NETWORK_NAME.fullmatch(net.name) else "prognosis"

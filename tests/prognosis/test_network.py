@@ -486,6 +486,11 @@ LOAD_ERRORS = [
     ),
     ("junk.xml", "<BIF><NETWORK><NAME>x</NAME", r"'.*junk\.xml' is not a valid XMLBIF file: "),
     (
+        "undeclared.bif",
+        "network x {\n}\nprobability ( ghost ) {\n  table 0.5, 0.5 ;\n}\n",
+        r"^network file '.*undeclared\.bif' is not a valid BIF file: undeclared name 'ghost'$",
+    ),
+    (
         "nocpd.bif",
         "network x {\n}\nvariable a {\n  type discrete [ 2 ] { x, y };\n}\n",
         r"network file '.*nocpd\.bif': variable 'a' has no probability table",
@@ -540,6 +545,8 @@ def test_save_errors(tmp_path):
         NetworkSpecificationError, match=r"node '.*' state 'tr-ue' cannot be written as XMLBIF"
     ):
         save_network(foreign, tmp_path / "d.xml")
+    back = load_network(save_network(foreign, tmp_path / "d2.bif"))  # BIF carries hyphens
+    assert back.states["light_on"] == ("tr-ue", "false")
 
 
 # ---------------------------------------------------------------------------------------
