@@ -10,10 +10,12 @@ CPDs are noisy-OR-like.  For one alarm pattern (a stator-fault signature on driv
 every other residual quiet) the script times ``diagnose(..., explanation="none")``, the
 posterior of every component, with each engine; the pyAgrum figure alternates two
 alarm patterns so that every query really propagates (a repeated pattern would be
-answered from the engine's cache).  It also times the MPE (max-product), the ranked
-propagation paths, and learning every CPD from a sampled campaign table of ``--rows``
-rows.  Targets: drive under 2 ms, train under 50 ms per full posterior.  The machine
-has two cores shared with other jobs, so medians are reported.
+answered from the engine's cache); ``pyagrum-ss`` is the same with pyAgrum's
+Shafer-Shenoy propagation instead of LazyPropagation.  It also times the MPE
+(max-product), the ranked propagation paths, and learning every CPD from a sampled
+campaign table of ``--rows`` rows.  Targets: drive under 2 ms, train under 50 ms per
+full posterior.  The machine has two cores shared with other jobs, so medians are
+reported; the whole run takes about half a minute.
 """
 
 from __future__ import annotations
@@ -179,6 +181,8 @@ def main() -> None:
         fast = query(0)
         cold = time.perf_counter() - start
         t_fast = median_time(query, args.repeats)
+        query(0, engine="pyagrum-ss")
+        t_ss = median_time(lambda i, q=query: q(i, engine="pyagrum-ss"), args.repeats)
         slow_results: list[object] = []
         t_slow = median_time(
             lambda i, q=query, out=slow_results: out.append(q(0, engine="pgmpy")),
@@ -203,6 +207,7 @@ def main() -> None:
                 len(net.residuals),
                 t_slow,
                 t_fast,
+                t_ss,
                 cold,
                 t_mpe,
                 t_paths,
@@ -223,16 +228,17 @@ def main() -> None:
     print("Full posterior of every component, one alarm pattern (median wall time)")
     print()
     header = (
-        "| network | C / V / R | pgmpy VE | pyAgrum LP | ratio | LP first call | "
-        "with MPE | top-10 paths | max abs diff | target |"
+        "| network | C / V / R | pgmpy VE | pyAgrum LP | ratio | pyAgrum SS | ratio | "
+        "LP first call | LP with MPE | top-10 paths | max abs diff | LP target |"
     )
     print(header)
     print("|---" * (header.count("|") - 1) + "|")
-    for label, c, v, r, t_slow, t_fast, cold, t_mpe, t_paths, error, target in lines:
+    for label, c, v, r, t_slow, t_fast, t_ss, cold, t_mpe, t_paths, error, target in lines:
         verdict = "met" if t_fast < target else "MISSED"
         print(
             f"| {label} | {c} / {v} / {r} | {t_slow * 1e3:.1f} ms | {t_fast * 1e3:.2f} ms | "
-            f"{t_slow / t_fast:.0f}x | {cold * 1e3:.1f} ms | {t_mpe * 1e3:.2f} ms | "
+            f"{t_slow / t_fast:.0f}x | {t_ss * 1e3:.2f} ms | {t_slow / t_ss:.0f}x | "
+            f"{cold * 1e3:.1f} ms | {t_mpe * 1e3:.2f} ms | "
             f"{t_paths * 1e3:.1f} ms | {error:.1e} | < {target * 1e3:.0f} ms: {verdict} |"
         )
     print()

@@ -1,11 +1,15 @@
 """Diagnosis queries on a :class:`~prognosis.network.PrognosisNetwork`.
 
-Two exact engines answer the same questions:
+Three exact engines answer the same questions:
 
 - ``"pyagrum"`` (default): pyAgrum's ``LazyPropagation`` on a ``gum.BayesNet`` built
   from the network's CPDs (same node names, same state names in the same order).
   The converted net and the engine are built once per network and cached on it; each
   query only changes the evidence, so the join tree is reused.
+- ``"pyagrum-ss"``: the same, with pyAgrum's ``ShaferShenoyInference`` (full
+  Shafer-Shenoy propagation on the same join tree).  Measured 1.4x faster than
+  LazyPropagation for a full component posterior on one drive and 2.7x faster on 16
+  drives sharing a supply (benchmarks/bench_inference.py).
 - ``"pgmpy"``: pgmpy's ``VariableElimination``, the reference engine, reached through
   :mod:`prognosis.network` (the only module that imports pgmpy).  It prunes and
   contracts afresh for each query, one query per target node: exact but slow on
@@ -62,12 +66,13 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 #: Names of the inference engines, the fast one first.
-ENGINES: tuple[str, ...] = ("pyagrum", "pgmpy")
+ENGINES: tuple[str, ...] = ("pyagrum", "pyagrum-ss", "pgmpy")
 
-Engine = Literal["pyagrum", "pgmpy"]
+Engine = Literal["pyagrum", "pyagrum-ss", "pgmpy"]
 Explanation = Literal["mpe", "map", "none"]
 
-_GUM_KEY = "pyagrum"
+# engine name -> pyAgrum inference class (both exact join-tree algorithms)
+_GUM_ALGORITHMS = {"pyagrum": "LazyPropagation", "pyagrum-ss": "ShaferShenoyInference"}
 _PATH_COLUMNS: tuple[str, ...] = ("rank", "component", "path", "residual", "probability", "states")
 
 
@@ -99,11 +104,11 @@ class Diagnosis:
         assignment, summed over all other nodes.
     explanation : {"mpe", "map", "none"}
         Which explanation :attr:`map` holds.
-    engine : {"pyagrum", "pgmpy"}
+    engine : {"pyagrum", "pyagrum-ss", "pgmpy"}
         Engine that computed the result.
     evidence_probability : float or None
         Probability of the evidence (its likelihood, with soft evidence), when asked for
-        with ``diagnose(..., evidence_probability=True)`` and the pyAgrum engine;
+        with ``diagnose(..., evidence_probability=True)`` and a pyAgrum engine;
         otherwise ``None``.
 
     Examples
@@ -338,7 +343,7 @@ class _GumEngine:
 
     __slots__ = ("bn", "ie", "current")
 
-    def __init__(self, net: PrognosisNetwork) -> None:
+    def __init__(self, net: PrognosisNetwork, algorithm: str = "LazyPropagation") -> None:
         bn = gum.BayesNet(net.name)
         for node in net.nodes:
             bn.add(gum.LabelizedVariable(node, node, list(net.states[node])))
@@ -356,7 +361,7 @@ class _GumEngine:
             order = [axes.index(name) for name in reversed(tensor.names)]
             tensor.fillWith(np.ascontiguousarray(values.transpose(order)).ravel().tolist())
         self.bn = bn
-        self.ie = gum.LazyPropagation(bn)
+        self.ie = getattr(gum, algorithm)(bn)
         self.current: dict[str, str | tuple[float, ...]] = {}
 
     def set_evidence(self, evidence: Mapping[str, str | tuple[float, ...]]) -> None:
@@ -401,8 +406,8 @@ class _GumEngine:
             raise InferenceError(_zero_message(evidence)) from err
 
 
-def _gum_engine(net: PrognosisNetwork) -> _GumEngine:
-    return net.cached_engine(_GUM_KEY, lambda: _GumEngine(net))
+def _gum_engine(net: PrognosisNetwork, engine: str = "pyagrum") -> _GumEngine:
+    return net.cached_engine(engine, lambda: _GumEngine(net, _GUM_ALGORITHMS[engine]))
 
 
 def _zero_message(evidence: Mapping[str, Any]) -> str:
@@ -445,8 +450,8 @@ def _marginals(
 ) -> tuple[dict[str, np.ndarray], float | None]:
     _check_constant_factors(net, hard)
     queried = [*targets, *_witnesses(net, hard, soft, targets)]
-    if engine == "pyagrum":
-        gum_engine = _gum_engine(net)
+    if engine in _GUM_ALGORITHMS:
+        gum_engine = _gum_engine(net, engine)
         gum_engine.infer({**hard, **soft})
         result = gum_engine.marginals(queried, {**hard, **soft})
         probability = None
@@ -533,8 +538,8 @@ def _joint(
     soft: Mapping[str, tuple[float, ...]],
     variables: Sequence[str],
 ) -> np.ndarray:
-    if engine == "pyagrum":
-        return _gum_joint(_gum_engine(net), variables, {**hard, **soft})
+    if engine in _GUM_ALGORITHMS:
+        return _gum_joint(_gum_engine(net, engine), variables, {**hard, **soft})
     return ve_joint(net, variables, hard, soft)
 
 
@@ -566,9 +571,10 @@ def diagnose(
         The network.
     evidence : Mapping[str, str or int] or None
         Hard evidence, node to state (for example ``{"R1": 1, "R2": 0}``).
-    engine : {"pyagrum", "pgmpy"}, optional
-        ``"pyagrum"`` (LazyPropagation, cached on the network) or ``"pgmpy"``
-        (variable elimination, the slow reference).  Both are exact.
+    engine : {"pyagrum", "pyagrum-ss", "pgmpy"}, optional
+        ``"pyagrum"`` (LazyPropagation, cached on the network), ``"pyagrum-ss"``
+        (Shafer-Shenoy, cached likewise, faster for full posteriors) or ``"pgmpy"``
+        (variable elimination, the slow reference).  All are exact.
     soft_evidence : Mapping[str, sequence of float or Mapping[str, float]], optional
         Likelihood evidence: per node, one non-negative likelihood per state (a
         sequence in state order, or a mapping state to likelihood).
@@ -591,7 +597,7 @@ def diagnose(
     max_joint_states : int, optional
         Largest joint table that ``"map"`` may build.
     evidence_probability : bool, optional
-        Also compute ``P(e)`` (pyAgrum engine only; it costs about as much as the
+        Also compute ``P(e)`` (pyAgrum engines only; it costs about as much as the
         posteriors themselves on small networks, so it is off by default).
 
     Returns
@@ -915,7 +921,7 @@ def propagation_paths(
         Hard evidence; alarms are residuals observed in a non-nominal state.
     top : int or None, optional
         Number of paths to return (``None``: all with positive probability).
-    engine : {"pyagrum", "pgmpy"}, optional
+    engine : {"pyagrum", "pyagrum-ss", "pgmpy"}, optional
         Inference engine.
     soft_evidence : Mapping, optional
         Likelihood evidence, as in :func:`diagnose`.
@@ -1124,7 +1130,7 @@ def diagnose_batch(
     alarm_log : pandas.DataFrame or path-like
         The log, or a CSV file holding it.  Columns: the ``id_columns`` present (carried
         through unchanged) and one column per observed node.
-    engine : {"pyagrum", "pgmpy"}, optional
+    engine : {"pyagrum", "pyagrum-ss", "pgmpy"}, optional
         Inference engine.
     id_columns : sequence of str, optional
         Columns that identify a row rather than observe a node.

@@ -40,7 +40,7 @@ def draw_evidence(rng, net, p_hard=0.4, p_soft=0.2):
     seed=st.integers(0, 2**32 - 1),
     n_nodes=st.integers(3, 6),
     zeros=st.sampled_from([0.0, 0.0, 0.3]),
-    engine=st.sampled_from(["pyagrum", "pgmpy"]),
+    engine=st.sampled_from(["pyagrum", "pyagrum-ss", "pgmpy"]),
 )
 def test_posteriors_and_explanations_match_enumeration(
     builders, oracle, seed, n_nodes, zeros, engine
@@ -68,7 +68,7 @@ def test_posteriors_and_explanations_match_enumeration(
             got = np.array(list(d.marginal(node).values()))
             np.testing.assert_allclose(got, brute.posterior(node, hard, soft), rtol=0, atol=TOL)
             assert np.all(got >= 0) and np.all(got <= 1 + TOL)
-        if engine == "pyagrum":
+        if engine != "pgmpy":
             assert d.evidence_probability == pytest.approx(p_evidence, rel=1e-9, abs=0)
         else:
             assert d.evidence_probability is None
@@ -89,7 +89,7 @@ def test_posteriors_and_explanations_match_enumeration(
 @given(
     seed=st.integers(0, 2**32 - 1),
     n_nodes=st.integers(3, 6),
-    engine=st.sampled_from(["pyagrum", "pgmpy"]),
+    engine=st.sampled_from(["pyagrum", "pyagrum-ss", "pgmpy"]),
 )
 def test_propagation_path_scores_match_enumeration(builders, oracle, seed, n_nodes, engine):
     """Score = max over abnormal states of P(path nodes | e) (the documented definition)."""
@@ -130,12 +130,13 @@ def test_engines_agree_on_a_20_component_network(builders):
     rng = np.random.default_rng(5)
     for _ in range(2):
         evidence = {r: str(int(rng.random() < 0.15)) for r in net.residuals}
-        fast = diagnose(net, evidence, engine="pyagrum", explanation="none")
         slow = diagnose(net, evidence, engine="pgmpy", explanation="none")
-        assert list(fast.posterior["node"]) == list(slow.posterior["node"])
-        np.testing.assert_allclose(
-            fast.posterior["probability"], slow.posterior["probability"], rtol=0, atol=TOL
-        )
+        for engine in ("pyagrum", "pyagrum-ss"):
+            fast = diagnose(net, evidence, engine=engine, explanation="none")
+            assert list(fast.posterior["node"]) == list(slow.posterior["node"])
+            np.testing.assert_allclose(
+                fast.posterior["probability"], slow.posterior["probability"], rtol=0, atol=TOL
+            )
     # soft evidence on a variable node, a few residuals unobserved
     soft = {"V02": (0.2, 0.1, 1.0)}
     partial = {r: s for r, s in list(evidence.items())[::2]}
@@ -160,7 +161,8 @@ def test_map_on_components_agrees_across_engines(builders):
 # ---------------------------------------------------------------------------------------
 
 
-def test_cached_engine_is_reused_and_evidence_changes_are_exact(builders, oracle):
+@pytest.mark.parametrize("engine_name", ["pyagrum", "pyagrum-ss"])
+def test_cached_engine_is_reused_and_evidence_changes_are_exact(builders, oracle, engine_name):
     net = builders.diagnosis_shaped(4, 6, 2, seed=4)
     brute = oracle(net)
     sequence = [
@@ -171,20 +173,20 @@ def test_cached_engine_is_reused_and_evidence_changes_are_exact(builders, oracle
         {"R02": "0", "V00": "high"},
     ]
     soft_sequence = [{}, {}, {"R03": (0.3, 0.9)}, {"R03": (1.0, 0.2)}, {}]
-    engine = inference._gum_engine(net)
+    engine = inference._gum_engine(net, engine_name)
     for hard, soft in itertools.chain(
         zip(sequence, soft_sequence, strict=True),
         zip(sequence[::-1], soft_sequence[::-1], strict=True),
     ):
-        d = diagnose(net, hard, soft_evidence=soft)
-        assert inference._gum_engine(net) is engine
+        d = diagnose(net, hard, soft_evidence=soft, engine=engine_name)
+        assert inference._gum_engine(net, engine_name) is engine
         for c in net.components:
             np.testing.assert_allclose(
                 list(d.marginal(c).values()), brute.posterior(c, hard, soft), rtol=0, atol=TOL
             )
     # soft evidence switching to hard evidence on the same node, and back
     for hard, soft in [({}, {"R03": (0.2, 1.0)}), ({"R03": "1"}, {}), ({}, {"R03": (1.0, 0.5)})]:
-        d = diagnose(net, hard, soft_evidence=soft)
+        d = diagnose(net, hard, soft_evidence=soft, engine=engine_name)
         np.testing.assert_allclose(
             d.posterior["probability"].to_numpy()[1::2],
             [brute.posterior(c, hard, soft)[1] for c in net.components],
@@ -209,7 +211,7 @@ def test_impossible_evidence_then_a_valid_query(oracle):
             ),
         },
     )
-    for engine in ("pyagrum", "pgmpy"):
+    for engine in ("pyagrum", "pyagrum-ss", "pgmpy"):
         with pytest.raises(
             InferenceError, match=r"^evidence \{'R': '1'\} has probability zero under the network$"
         ):
@@ -359,7 +361,7 @@ DIAGNOSE_ERRORS = [
     (
         dict(evidence={}, engine="junction"),
         NetworkSpecificationError,
-        r"^engine 'junction' is unknown; expected one of \('pyagrum', 'pgmpy'\)$",
+        r"^engine 'junction' is unknown; expected one of \('pyagrum', 'pyagrum-ss', 'pgmpy'\)$",
     ),
     (
         dict(evidence={}, explanation="best"),
