@@ -110,13 +110,15 @@ class BatchKernel:
     key : str
         Cache key (hash of the equations, generator, compiler, CPU and flags).
     path : str or None
-        The shared library.
+        The shared library in the cache (None when compiled with ``cache=False``).
     cache_hit : bool
         Whether the library came from the disk cache.
     compile_seconds : float
         Time spent in :func:`compile_batch` (code generation and compilation, or loading).
     symbolic_jacobian : bool
         Whether ``rodas4`` uses a symbolic Jacobian (else finite differences).
+    n_breakpoints : int
+        Number of time breakpoints the model's conditions on ``t`` give.
     """
 
     eqs: StateEquations
@@ -128,7 +130,13 @@ class BatchKernel:
     cache_hit: bool
     compile_seconds: float
     symbolic_jacobian: bool
+    n_breakpoints: int = 0
     _lib: Any = field(default=None, repr=False, compare=False)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle as the recipe (equations and options): unpickling loads the kernel from
+        the disk cache of the receiving machine (or compiles it there)."""
+        return (_rebuild_kernel, (self.eqs, self.method, self.lanes))
 
     def evaluate(self, what: str, t: float, x: Sequence[float] | np.ndarray,
                  params: Mapping[str, float] | None = None) -> np.ndarray:
@@ -173,8 +181,8 @@ class BatchKernel:
         xv[:nx] = arr
         pv = np.zeros(max(len(e.params), 1))
         pv[:len(e.params)] = _parameter_matrix(e, [dict(params or {})], allow_nonfinite=True)[1][0]
-        size = {0: nx, 1: nx * nx, 2: ny, 3: nx, 4: 64}[codes[what]]
-        out = np.zeros(max(size, 1) + 64)
+        size = {0: nx, 1: nx * nx, 2: ny, 3: nx, 4: self.n_breakpoints}[codes[what]]
+        out = np.zeros(max(size, 1))
         n = self._lib.bgk_eval(codes[what], float(t), xv.ctypes.data, pv.ctypes.data,
                                out.ctypes.data)
         res = out[:n].copy()
@@ -197,7 +205,7 @@ def _reference_kernel(eqs: StateEquations, method: str, lanes: int, why: str,
         "falling back to the reference path (solve_ivp, one scenario at a time)",
         BondGraphWarning, stacklevel=3)
     return BatchKernel(eqs, method, "reference", lanes, "", None, False,
-                       time.perf_counter() - t0, False, None)
+                       time.perf_counter() - t0, False, 0, None)
 
 
 def compile_batch(
@@ -226,7 +234,8 @@ def compile_batch(
     compiler : str
         The C compiler command.
     cache : bool
-        Whether to use the disk cache (``False`` always recompiles, for tests).
+        Whether to use the disk cache (``False`` always regenerates and recompiles the
+        model's code; the library is then not kept on disk).
 
     Returns
     -------
@@ -267,6 +276,12 @@ def compile_batch(
     if ident is None:
         return _reference_kernel(eqs, method, lanes, f"no C compiler {compiler!r} found", t0)
     flags = _batch_c.C_FLAGS
+    memo_key = (eqs, lanes, compiler, str(_batch_c.cache_dir()))
+    if cache and memo_key in _LOADED:
+        k = _LOADED[memo_key]
+        return BatchKernel(eqs, method, "c", lanes, k.key, k.path, True,
+                           time.perf_counter() - t0, k.symbolic_jacobian, k.n_breakpoints,
+                           k._lib)
     key = _kernel_key(equations_fingerprint(eqs), ident, flags, lanes)
     stem = re.sub(r"[^A-Za-z0-9_]+", "_", eqs.name)[:40] or "model"
     path = _batch_c.cache_dir() / f"{stem}-{key[:32]}.so"
@@ -296,6 +311,8 @@ def compile_batch(
         except (SimulationError, OSError) as err:
             return _reference_kernel(eqs, method, lanes, str(err), t0)
         path = target
+        if not cache:
+            target.unlink(missing_ok=True)  # the loaded mapping stays valid
     info = (ctypes.c_int64 * 16)()
     lib.bgk_info(info)
     want = (len(eqs.states), len(eqs.params), len(eqs.outputs))
@@ -304,8 +321,23 @@ def compile_batch(
         raise SimulationError(
             f"model {eqs.name!r}: the cached kernel {path} does not match the equations "
             f"(sizes {tuple(info[:3])}, expected {want}); delete it and retry")
-    return BatchKernel(eqs, method, "c", lanes, key, str(path), hit,
-                       time.perf_counter() - t0, bool(info[5]), lib)
+    kernel = BatchKernel(eqs, method, "c", lanes, key, str(path) if cache else None, hit,
+                         time.perf_counter() - t0, bool(info[5]), int(info[3]), lib)
+    if cache:
+        if len(_LOADED) >= 32:
+            _LOADED.pop(next(iter(_LOADED)))
+        _LOADED[memo_key] = kernel
+    return kernel
+
+
+#: Kernels loaded in this process, by (equations, lanes, compiler, cache folder).
+_LOADED: dict[tuple[Any, ...], BatchKernel] = {}
+
+
+def _rebuild_kernel(eqs: StateEquations, method: str, lanes: int) -> BatchKernel:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", BondGraphWarning)
+        return compile_batch(eqs, method=method, lanes=lanes)
 
 
 def _private_dir() -> str:
@@ -1096,7 +1128,7 @@ def simulate_batch_cli(args: Any, eqs: StateEquations, t_end: float, out_path: P
         say(json.dumps(summary, indent=2, default=str))
     else:
         say(f"model {res.name!r}: {n} scenarios, {n - len(failed)} succeeded, "
-            f"{len(failed)} failed; {res.method} ({res.backend}), {res.wall_seconds:.3f} s "
+            f"{len(failed)} failed; {res.method} ({res.backend}), {res.wall_seconds * 1e3:.1f} ms "
             f"({rate:.0f} scenarios/s), kernel {'from cache' if kernel.cache_hit else 'compiled'}"
             f" in {kernel.compile_seconds:.2f} s")
         for k in failed[:20]:

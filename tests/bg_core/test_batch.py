@@ -4,9 +4,10 @@ Accuracy is checked against :func:`bg_core.simulate.simulate` (``solve_ivp``) ru
 tight tolerances: with ``rtol=1e-8, atol=1e-10`` the batch engine must stay within
 ``TOL = 2e-5`` of each signal's range plus ``ABS = 1e-8`` (100 atol, for signals that stay
 at noise level) at every sample, on every model shipped in ``data/models`` (whatever is
-there), for both methods, and on random parameter sets.  Batch-size and order independence, isolation of failing scenarios and thread
-count independence are checked *exactly* (bit for bit): every scenario has its own step
-size control, so nothing about its neighbours can leak into it.
+there), for both methods, and on random parameter sets.  Batch-size and order
+independence, isolation of failing scenarios and thread-count independence are checked
+*exactly* (bit for bit): every scenario has its own step size control, so nothing about
+its neighbours can leak into it.
 """
 
 from __future__ import annotations
