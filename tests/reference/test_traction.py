@@ -116,6 +116,19 @@ def test_emu_model_structure(emu):
     assert 0.42 <= p["wheel.r"] <= 0.46
 
 
+def test_emu_model_takes_derivative_causality(emu):
+    """Every storage element of the drive accepts derivative causality (diagnostic BG).
+
+    Samantaray and Ould Bouamama, *Model-based Process Supervision*, ch. 4 (ARRs from the
+    bond graph in preferred derivative causality); REFERENCES F.1.  With an isolated
+    star point only two phase currents are independent, so two stator resistors go into
+    conductance causality and the third into resistance causality.
+    """
+    bg, _eqs, _nm = emu
+    ca = assign_causality(bg, "derivative")
+    assert all(f.value == "derivative" for f in ca.storage.values())
+
+
 def test_phase_currents_are_the_clarke_inverse(emu):
     """Phase currents from the alpha-beta currents, power-invariant Clarke (capsule notes).
 
