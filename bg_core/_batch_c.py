@@ -43,7 +43,7 @@ from bg_core.exceptions import SimulationError
 __all__ = ["DRIVER", "ABI_VERSION", "cache_dir", "compiler_identity", "build_library",
            "driver_object", "load_library", "Job", "C_FLAGS"]
 
-ABI_VERSION = 7
+ABI_VERSION = 9
 
 #: Compiler flags.  ``-march=native`` tunes for the machine the kernel runs on; the cache
 #: key includes the CPU's identity, so a cache shared by different machines never
@@ -110,7 +110,7 @@ typedef struct {
   const double *te;      /* [nt]  sample times, increasing */
   double t0, tend, rtol, atol, h0, hmax;
   int64_t maxsteps;
-  double *xo;            /* [n][nt][NXA] (prefilled with NaN) */
+  double *xo;            /* [n][nt][NXA], NaN where not reached */
   double *yo;            /* [n][nt][NYA] */
   int32_t *status;       /* [n] in: 1 to run, anything else: leave alone */
   double *tfail, *hlast; /* [n] */
@@ -121,7 +121,7 @@ typedef struct {
   int sc[W], real[W], st[W], seg[W], kout[W], last[W], rej[W], nsing[W], restart[W],
       naccpt[W];
   double t[W], h[W], tstop[W], tlast[W], errold[W], hacc[W], erracc[W], err[W], hmin[W],
-         dt[W];
+         dt[W], told[W], hst[W];
   int64_t nacc[W], nrej[W], nfev[W];
   double *brk;           /* [NBA * W] */
   int32_t *segk;         /* [nt * W] segment of each emitted sample */
@@ -257,8 +257,16 @@ static void pack_init(const bgk_job *jb, pack_t *pk, int s0, int nl, double *x, 
 
 static void pack_store(const bgk_job *jb, const pack_t *pk) {
   LANES {
-    if (!pk->real[l] || pk->st[l] == ST_SKIP) continue;
+    if (!pk->real[l]) continue;
     int sc = pk->sc[l];
+    /* samples the lane never reached (it failed, or was not run) */
+    int k0 = pk->st[l] == ST_SKIP ? 0 : pk->kout[l];
+    for (int k = k0; k < jb->nt; k++) {
+      size_t base = (size_t)sc * jb->nt + k;
+      for (int i = 0; i < NXA; i++) jb->xo[base * NXA + i] = NAN;
+      for (int i = 0; i < NYA; i++) jb->yo[base * NYA + i] = NAN;
+    }
+    if (pk->st[l] == ST_SKIP) continue;
     jb->status[sc] = pk->st[l] == ST_RUN ? ST_MAXSTEPS : pk->st[l];
     jb->tfail[sc] = pk->t[l];
     jb->hlast[sc] = pk->h[l];
@@ -373,28 +381,42 @@ typedef struct {
   double *x, *p, *k1, *k2, *k3, *k4, *k5, *k6, *k7, *xs, *tt;
 } dp_work;
 
-static void dp_dense(const bgk_job *jb, pack_t *pk, const dp_work *w, int l, double told,
-                     double h) {
-  double xl[NXA];
-  double tnew = pk->t[l];
-  while (pk->kout[l] < jb->nt && jb->te[pk->kout[l]] <= tnew) {
-    double tk = jb->te[pk->kout[l]];
-    if (tk == tnew) {
-      for (int i = 0; i < NX; i++) xl[i] = w->xs[i * W + l];
-    } else {
-      double th = (tk - told) / h, th1 = 1.0 - th;
-      for (int i = 0; i < NX; i++) {
-        int q = i * W + l;
-        double y0 = w->x[q], y1 = w->xs[q];
-        double ydiff = y1 - y0, bspl = h * w->k1[q] - ydiff;
-        double r4 = ydiff - h * w->k7[q] - bspl;
-        double r5 = h * (D1 * w->k1[q] + D3 * w->k3[q] + D4 * w->k4[q] + D5 * w->k5[q]
-                         + D6 * w->k6[q] + D7 * w->k7[q]);
-        xl[i] = y0 + th * (ydiff + th1 * (bspl + th * (r4 + th1 * r5)));
-      }
+/* Dense output of the accepted steps, lanes vectorised: one round per sample, as long
+   as some lane has a sample inside its step (told, t].  k2 serves as scratch. */
+static void dp_dense_pack(const bgk_job *jb, pack_t *pk, dp_work *w, const int *acc) {
+  const int nx = NX;
+  double *restrict xd = w->k2;
+  const double *restrict x = w->x, *restrict xs = w->xs, *restrict k1 = w->k1,
+               *restrict k3 = w->k3, *restrict k4 = w->k4, *restrict k5 = w->k5,
+               *restrict k6 = w->k6, *restrict k7 = w->k7;
+  for (;;) {
+    double th[W], hh[W];
+    int has[W], any = 0;
+    LANES {
+      has[l] = acc[l] && pk->kout[l] < jb->nt && jb->te[pk->kout[l]] <= pk->t[l];
+      any |= has[l];
+      hh[l] = pk->hst[l];
+      th[l] = has[l] ? (jb->te[pk->kout[l]] - pk->told[l]) / hh[l] : 0.0;
     }
-    lane_emit(jb, pk, w->p, l, pk->kout[l], tk, xl);
-    pk->kout[l]++;
+    if (!any) return;
+    for (int i = 0; i < nx; i++) LANES {
+      int q = i * W + l;
+      double sv = th[l], s1 = 1.0 - sv, hq = hh[l];
+      double ydiff = xs[q] - x[q], bspl = hq * k1[q] - ydiff;
+      double r4 = ydiff - hq * k7[q] - bspl;
+      double r5 = hq * (D1 * k1[q] + D3 * k3[q] + D4 * k4[q] + D5 * k5[q] + D6 * k6[q]
+                        + D7 * k7[q]);
+      xd[q] = x[q] + sv * (ydiff + s1 * (bspl + sv * (r4 + s1 * r5)));
+    }
+    LANES {
+      if (!has[l]) continue;
+      double xl[NXA];
+      double tk = jb->te[pk->kout[l]];
+      const double *src = tk == pk->t[l] ? xs : xd;
+      for (int i = 0; i < nx; i++) xl[i] = src[i * W + l];
+      lane_emit(jb, pk, w->p, l, pk->kout[l], tk, xl);
+      pk->kout[l]++;
+    }
   }
 }
 
@@ -488,10 +510,9 @@ static void pack_dopri(const bgk_job *jb, pack_t *pk, dp_work *w, int s0, int nl
         fac = fac > facc2 ? fac : facc2;
         double hnew = hl / fac;
         pk->errold[l] = err[l] > 1e-4 ? err[l] : 1e-4;
-        double told = t[l];
-        t[l] = pk->last[l] ? pk->tstop[l] : told + hl;
-        if (pk->kout[l] < jb->nt && jb->te[pk->kout[l]] <= t[l])
-          dp_dense(jb, pk, w, l, told, hl);
+        pk->told[l] = t[l];
+        pk->hst[l] = hl;
+        t[l] = pk->last[l] ? pk->tstop[l] : t[l] + hl;
         if (hnew > jb->hmax) hnew = jb->hmax;
         if (pk->rej[l] && hnew > hl) hnew = hl;
         pk->rej[l] = 0;
@@ -507,6 +528,7 @@ static void pack_dopri(const bgk_job *jb, pack_t *pk, dp_work *w, int s0, int nl
         if (h[l] < pk->hmin[l]) pk->st[l] = ST_COLLAPSE;
       }
     }
+    dp_dense_pack(jb, pk, w, acc);
     for (int i = 0; i < nx; i++) LANES {
       int q = i * W + l;
       x[q] = acc[l] ? xs[q] : x[q];
@@ -662,27 +684,41 @@ static void ro_solve(const ro_work *w, double *restrict b) {
   }
 }
 
-static void ro_dense(const bgk_job *jb, pack_t *pk, const ro_work *w, int l, double told,
-                     double h) {
-  double xl[NXA];
-  double tnew = pk->t[l];
-  while (pk->kout[l] < jb->nt && jb->te[pk->kout[l]] <= tnew) {
-    double tk = jb->te[pk->kout[l]];
-    if (tk == tnew) {
-      for (int i = 0; i < NX; i++) xl[i] = w->xn[i * W + l];
-    } else {
-      double s = (tk - told) / h, s1 = 1.0 - s;
-      for (int i = 0; i < NX; i++) {
-        int q = i * W + l;
-        double c3 = R_D21 * w->k1[q] + R_D22 * w->k2[q] + R_D23 * w->k3[q]
-                    + R_D24 * w->k4[q] + R_D25 * w->k5[q];
-        double c4 = R_D31 * w->k1[q] + R_D32 * w->k2[q] + R_D33 * w->k3[q]
-                    + R_D34 * w->k4[q] + R_D35 * w->k5[q];
-        xl[i] = w->x[q] * s1 + s * (w->xn[q] + s1 * (c3 + s * c4));
-      }
+/* Dense output of the accepted steps (RODAS's third-order interpolant), lanes
+   vectorised as for dopri5; dy serves as scratch. */
+static void ro_dense_pack(const bgk_job *jb, pack_t *pk, ro_work *w, const int *acc) {
+  const int nx = NX;
+  double *restrict xd = w->dy;
+  const double *restrict x = w->x, *restrict xn = w->xn, *restrict k1 = w->k1,
+               *restrict k2 = w->k2, *restrict k3 = w->k3, *restrict k4 = w->k4,
+               *restrict k5 = w->k5;
+  for (;;) {
+    double th[W];
+    int has[W], any = 0;
+    LANES {
+      has[l] = acc[l] && pk->kout[l] < jb->nt && jb->te[pk->kout[l]] <= pk->t[l];
+      any |= has[l];
+      th[l] = has[l] ? (jb->te[pk->kout[l]] - pk->told[l]) / pk->hst[l] : 0.0;
     }
-    lane_emit(jb, pk, w->p, l, pk->kout[l], tk, xl);
-    pk->kout[l]++;
+    if (!any) return;
+    for (int i = 0; i < nx; i++) LANES {
+      int q = i * W + l;
+      double sv = th[l], s1 = 1.0 - sv;
+      double c3 = R_D21 * k1[q] + R_D22 * k2[q] + R_D23 * k3[q] + R_D24 * k4[q]
+                  + R_D25 * k5[q];
+      double c4 = R_D31 * k1[q] + R_D32 * k2[q] + R_D33 * k3[q] + R_D34 * k4[q]
+                  + R_D35 * k5[q];
+      xd[q] = x[q] * s1 + sv * (xn[q] + s1 * (c3 + sv * c4));
+    }
+    LANES {
+      if (!has[l]) continue;
+      double xl[NXA];
+      double tk = jb->te[pk->kout[l]];
+      const double *src = tk == pk->t[l] ? xn : xd;
+      for (int i = 0; i < nx; i++) xl[i] = src[i * W + l];
+      lane_emit(jb, pk, w->p, l, pk->kout[l], tk, xl);
+      pk->kout[l]++;
+    }
   }
 }
 
@@ -826,10 +862,9 @@ static void pack_rodas(const bgk_job *jb, pack_t *pk, ro_work *w, int s0, int nl
         pk->hacc[l] = hl;
         pk->erracc[l] = err[l] > 1e-2 ? err[l] : 1e-2;
         pk->naccpt[l]++;
-        double told = t[l];
-        t[l] = pk->last[l] ? pk->tstop[l] : told + hl;
-        if (pk->kout[l] < jb->nt && jb->te[pk->kout[l]] <= t[l])
-          ro_dense(jb, pk, w, l, told, hl);
+        pk->told[l] = t[l];
+        pk->hst[l] = hl;
+        t[l] = pk->last[l] ? pk->tstop[l] : t[l] + hl;
         if (hnew > jb->hmax) hnew = jb->hmax;
         if (pk->rej[l] && hnew > hl) hnew = hl;
         pk->rej[l] = 0;
@@ -843,6 +878,7 @@ static void pack_rodas(const bgk_job *jb, pack_t *pk, ro_work *w, int s0, int nl
         if (h[l] < pk->hmin[l]) pk->st[l] = ST_COLLAPSE;
       }
     }
+    ro_dense_pack(jb, pk, w, acc);
     for (int i = 0; i < nx; i++) LANES {
       int q = i * W + l;
       x[q] = acc[l] ? xn[q] : x[q];

@@ -116,7 +116,7 @@ def equations_fingerprint(eqs: StateEquations) -> str:
     return h.hexdigest()
 
 
-class _Printer(C99CodePrinter):
+class _Printer(C99CodePrinter):  # type: ignore[misc]
     """C99 printer for lane code: branch-free helpers, exact double literals."""
 
     def __init__(self) -> None:
@@ -190,7 +190,7 @@ class _Printer(C99CodePrinter):
             # a scalar sincos call and give up vectorising the loop
             cname = "bg_cos" if name == "cos" else name
             return f"{cname}({', '.join(self._print(a) for a in expr.args)})"
-        return super()._print_Function(expr)
+        return str(super()._print_Function(expr))
 
     def _print_cos(self, expr: sympy.Expr) -> str:
         return self._print_Function(expr)
@@ -220,7 +220,7 @@ class _Printer(C99CodePrinter):
         return self._fold("bg_min", expr.args)
 
     def _fold(self, fn: str, args: Sequence[sympy.Expr]) -> str:
-        out = self._print(args[0])
+        out = str(self._print(args[0]))
         for a in args[1:]:
             out = f"{fn}({out}, {self._print(a)})"
         return out
@@ -229,7 +229,7 @@ class _Printer(C99CodePrinter):
     def _print_Piecewise(self, expr: sympy.Piecewise) -> str:
         pieces = list(expr.args)
         if pieces[-1].cond == sympy.true:
-            out = self._print(pieces[-1].expr)
+            out = str(self._print(pieces[-1].expr))
             pieces = pieces[:-1]
         else:
             out = "NAN"
@@ -255,7 +255,7 @@ class _Printer(C99CodePrinter):
         return f"(!({self._print(expr.args[0])}))"
 
     def _print_Symbol(self, expr: sympy.Symbol) -> str:
-        return expr.name
+        return str(expr.name)
 
 
 def _double(v: float) -> str:

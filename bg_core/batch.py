@@ -871,8 +871,8 @@ def simulate_batch(
 
     nx, ny = len(e.states), len(e.outputs)
     nt = te.size
-    xo = np.full((n, nt, max(nx, 1)), np.nan)
-    yo = np.full((n, nt, max(ny, 1)), np.nan)
+    xo = np.empty((n, nt, max(nx, 1)))  # the kernel writes every sample (NaN if not reached)
+    yo = np.empty((n, nt, max(ny, 1)))
     tfail = np.zeros(n)
     hlast = np.zeros(n)
     nacc = np.zeros(n, dtype=np.int64)
