@@ -42,6 +42,7 @@ import numpy as np
 import sympy
 from scipy.integrate import solve_ivp
 
+import bg_core.batch as batch_module
 from bg_core.batch import compile_batch, simulate_batch, stiffness_estimate
 from bg_core.causality import assign_causality
 from bg_core.equations import T, derive_state_equations
@@ -161,9 +162,9 @@ def _eqs(bg):
     return derive_state_equations(bg, assign_causality(bg))
 
 
-def traction_case() -> Case:
+def traction_case(builtin: bool = False) -> Case:
     path = MODEL_DIR / "emu_traction.toml"
-    if path.is_file():
+    if path.is_file() and not builtin:
         eqs = _eqs(load_model(path))
         names = {p.name for p in eqs.params}
         varied = tuple(n for n in ("motor.Rs_a", "motor.Rs_b", "motor.Rs_c", "motor.Rr",
@@ -218,7 +219,8 @@ def run_case(case: Case, n: int, n_naive: int, n_ref: int, repeats: int) -> dict
     t0 = time.perf_counter()
     compile_batch(eqs, cache=False)
     cold = time.perf_counter() - t0
-    compile_batch(eqs)  # make sure the cache holds it
+    compile_batch(eqs)  # make sure the disk cache holds it
+    batch_module._LOADED.clear()  # time a load from disk, not the in-process memo
     t0 = time.perf_counter()
     kernel = compile_batch(eqs)
     cached = time.perf_counter() - t0
@@ -297,12 +299,15 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short run (fewer scenarios)")
     ap.add_argument("--scenarios", type=int, default=None, help="scenarios per case")
+    ap.add_argument("--builtin-traction", action="store_true",
+                    help="use the 11-state model of this script even if emu_traction.toml exists")
     args = ap.parse_args(argv)
     n = args.scenarios or (64 if args.quick else 512)
     n_naive = 2 if args.quick else 4
     n_ref = 2 if args.quick else 4
     repeats = 2 if args.quick else 3
-    results = [run_case(c, n, n_naive, n_ref, repeats) for c in (ladder_case(), traction_case())]
+    cases = (ladder_case(), traction_case(args.builtin_traction))
+    results = [run_case(c, n, n_naive, n_ref, repeats) for c in cases]
     print("\n== summary (target: >= 700 scenarios/s for the traction class, check passing)")
     print(f"  {'case':<48} {'states':>6} {'method':>7} {'fast scen/s':>12} {'2 free cores':>13} "
           f"{'naive scen/s':>13} {'ratio':>8} {'check':>6}")

@@ -335,6 +335,10 @@ def test_disk_cache_is_hit_on_the_second_compile(tmp_path, monkeypatch):
     eqs = eqs_of("series_rlc")
     first = compile_batch(eqs)
     assert not first.cache_hit and Path(first.path).parent.parent == tmp_path
+    # forget the kernels loaded in this process: the second compile must come from disk
+    import bg_core.batch as batch_module
+
+    monkeypatch.setattr(batch_module, "_LOADED", {})
     t0 = time.perf_counter()
     second = compile_batch(eqs)
     assert second.cache_hit and second.path == first.path and second.key == first.key
