@@ -13,8 +13,9 @@ then integrates a whole table of scenarios inside that library:
   which scenarios share its pack: results are identical, bit for bit, whatever the
   batch size, the order of scenarios or the number of workers;
 * ``dopri5`` (Dormand-Prince 5(4), dense output) for non-stiff models, ``rodas4``
-  (L-stable Rosenbrock 4(3) with the symbolic Jacobian) for stiff ones; ``"auto"``
-  picks by the spectral radius of the Jacobian at the start;
+  (L-stable Rosenbrock 4(3) with the symbolic Jacobian and an unrolled sparse LU) for
+  stiff ones; ``"auto"`` picks by the stiff rate of the Jacobian at the start (see
+  :data:`STIFF_STEPS`);
 * outputs are sampled at the requested times by dense output; parameter changes at
   given times (a fault that starts mid-run) split the integration there, and so do the
   model's own switching times (``t > 0.5``);
@@ -25,6 +26,13 @@ then integrates a whole table of scenarios inside that library:
 
 Where no compiler can run, :func:`compile_batch` warns (:class:`BondGraphWarning`) and
 returns a kernel that uses the reference path (:func:`bg_core.simulate.simulate`).
+
+Why C and not numba: the lane layout needs the compiler to vectorise whole
+right-hand sides with SIMD transcendental functions, which gcc does (``declare simd`` +
+libmvec) and numba's per-call JIT does not; a model's library compiles in well under a
+second once the integrator object is cached (numba needs seconds of JIT per process), and
+is loaded from the disk cache in milliseconds.  ``-march=native`` is safe because the cache
+key holds the CPU's identity: a library is never loaded on another instruction set.
 
 References
 ----------

@@ -145,6 +145,66 @@ def test_breakpoints_come_from_conditions_on_time():
     np.testing.assert_array_equal(k.evaluate("breakpoints", 0.0, [0.0, 0.0]), [0.5])
 
 
+#: A model whose laws and inputs call every function of the expression language.
+ALL_FUNCTIONS_MODEL = textwrap.dedent("""
+    bonds = ["S -> j", "j -> I1", "j -> R1", "j -> R2", "j -> C1"]
+    [parameters]
+    a = 0.5
+    b = 2.0
+    [inputs]
+    u = "sat(sin(3*t), -0.5, 0.5) + step(t - 0.3) + where(t > 0.6, 0.2, -0.1) + max(t - 0.8, 0) + min(t, 0.1)"
+    [elements]
+    S  = { type = "Se", effort = "u" }
+    j  = { type = "1" }
+    I1 = { type = "I", law = "f = p/(1 + 0.1*tanh(p)^2)" }
+    R1 = { type = "R", law = "e = a*f + 0.1*sign(f)*(sqrt(abs(f) + 0.04) - 0.2) + 0.05*atan(f) + 0.01*sinh(f)" }
+    R2 = { type = "R", law = "e = 0.01*atan2(f, 2 + tanh(f)) + 0.01*asin(0.5*tanh(f)) + 0.01*acos(0.5*tanh(f)) + 0.01*tan(0.1*tanh(f))" }
+    C1 = { type = "C", law = "e = q/b + 0.01*exp(-q*q) + 0.01*log(1 + q*q) + 0.01*cos(q) + 0.001*cosh(q) + 0.01*max(q, 0) + 0.01*min(q, -0.1)" }
+    [sensors]
+    v = { type = "De", at = "C1" }
+    i = { type = "Df", at = "I1" }
+""")  # noqa: E501
+
+
+def test_every_expression_function_compiles_and_matches():
+    """Piecewise (comparisons, step, where), min/max/sat, abs, sign and every
+    transcendental function of bg_core.expressions.FUNCTIONS: the C right-hand side equals
+    sympy's, the Jacobian its central differences, the switching times of t are found,
+    and both methods track a tight DOP853 run."""
+    import re
+
+    import sympy
+    from scipy.integrate import solve_ivp
+
+    from bg_core.equations import T
+    from bg_core.expressions import FUNCTIONS
+
+    used = set(re.findall(r"([a-z0-9]+)\(", ALL_FUNCTIONS_MODEL))
+    assert set(FUNCTIONS) <= used, f"not covered: {sorted(set(FUNCTIONS) - used)}"
+    eqs = _eqs(loads_model(ALL_FUNCTIONS_MODEL))
+    k = compile_batch(eqs)
+    assert k.backend == "c" and k.symbolic_jacobian
+    assert sorted(k.evaluate("breakpoints", 0.0, [0.0, 0.0])) == [0.1, 0.3, 0.6, 0.8]
+    inputs = dict(zip(eqs.inputs, eqs.input_exprs, strict=True))
+    rhs = [e.xreplace(inputs) for e in eqs.rhs]
+    f = sympy.lambdify((T, list(eqs.states), list(eqs.params)), rhs, modules="numpy")
+    p = list(eqs.param_values)
+    rng = np.random.default_rng(11)
+    for t in (0.05, 0.35, 0.7, 0.95):
+        x = rng.normal(size=2)
+        np.testing.assert_allclose(k.evaluate("rhs", t, x), f(t, x, p), rtol=1e-13, atol=1e-14)
+        fd = np.column_stack([(np.array(f(t, x + d, p)) - np.array(f(t, x - d, p))) / 2e-6
+                              for d in np.eye(2) * 1e-6])
+        np.testing.assert_allclose(k.evaluate("jacobian", t, x), fd, rtol=1e-6, atol=1e-8)
+    te = np.linspace(0.0, 1.2, 121)
+    ref = solve_ivp(lambda t, x: f(t, x, p), (0.0, 1.2), [0.0, 0.0], method="DOP853",
+                    t_eval=te, rtol=1e-11, atol=1e-13)
+    for method in ("dopri5", "rodas4"):
+        res = simulate_batch(k, None, 1.2, t_eval=te, method=method, rtol=1e-8, atol=1e-10)
+        assert res.status[0] == 0
+        assert _scaled_error(res.x[0], ref.y.T) < TOL, method
+
+
 # ----------------------------------------------------------------------------------
 # Random parameter sets
 # ----------------------------------------------------------------------------------
