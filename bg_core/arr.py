@@ -36,9 +36,11 @@ from bg_core.dbg import (
     D,
     DiagnosticBondGraph,
     Int,
+    Observer,
     T,
     _fault_order,
     _Model,
+    _isolating_msos,
     _msos,
     _rank,
     _Ranking,
@@ -91,6 +93,13 @@ class ARR:
         ``algebraic``, ``derivative``, ``integral`` or ``mixed`` (both operators).
     unknowns : tuple of str
         For an incomplete relation, the variables that could not be eliminated.
+    observers : tuple of str
+        Names of the observers (numerically integrated storage states, see
+        :class:`~bg_core.dbg.Observer`) whose states ``expr`` uses.
+    derivative_order : int
+        Highest order of time derivative of measured signals the ARR needs (nested
+        ``D``).  Each order amplifies measurement noise: ARRs of order 3 or more are
+        rarely usable on sampled data.
     """
 
     name: str
@@ -106,6 +115,8 @@ class ARR:
     initial: tuple[str, ...]
     causality: str
     unknowns: tuple[str, ...] = ()
+    observers: tuple[str, ...] = ()
+    derivative_order: int = 0
 
     def text(self) -> str:
         """The relation as text, ``<expr>``; the ARR is ``text = 0``.
@@ -141,6 +152,7 @@ class ARR:
             "source": self.source, "relation": self.relation, "faults": list(self.faults),
             "causality": self.causality, "initial": list(self.initial),
             "latex": self.latex(), "unknowns": list(self.unknowns),
+            "observers": list(self.observers), "derivative_order": self.derivative_order,
         }
 
 
@@ -157,8 +169,8 @@ class ARRSet(Sequence[ARR]):
     kind : str
         ``"base"`` or ``"extended"``.
     causality : str
-        ``"derivative"`` (integrals only where needed), ``"algebraic"`` (no integral) or
-        ``"mixed"`` (extended sets with integrals allowed).
+        ``"mixed"`` (derivative preferred, integrals and observers where needed) or
+        ``"derivative"`` (no integral).
     structural_redundancy : int
         The structural redundancy of the model with these sensors.
     incomplete : tuple of ARR
@@ -171,6 +183,9 @@ class ARRSet(Sequence[ARR]):
         causality.
     dbg : DiagnosticBondGraph
         The diagnostic bond graph they come from.
+    observers : tuple of Observer
+        The observers the ARRs use, with their rates in known signals and observer
+        states (integrated by :mod:`bg_core.residuals`).
     """
 
     model: str
@@ -182,6 +197,7 @@ class ARRSet(Sequence[ARR]):
     unresolved: tuple[str, ...]
     skipped: int
     dbg: DiagnosticBondGraph
+    observers: tuple[Observer, ...] = ()
 
     def __len__(self) -> int:  # noqa: D105
         return len(self.arrs)
@@ -235,6 +251,8 @@ class ARRSet(Sequence[ARR]):
             "structural_redundancy": self.structural_redundancy,
             "incomplete": [a.to_dict() for a in self.incomplete],
             "unresolved": list(self.unresolved),
+            "observers": [{"name": o.name, "states": list(o.states),
+                           "rates": [str(r) for r in o.rates]} for o in self.observers],
         }
 
     def to_frame(self) -> Any:
@@ -276,12 +294,13 @@ def _split_constant(term: sympy.Expr, consts: frozenset[sympy.Symbol]
 
 
 def linear_operator(op: type[sympy.Function], arg: sympy.Expr,
-                    constants: frozenset[sympy.Symbol]) -> sympy.Expr:
+                    constants: frozenset[sympy.Symbol],
+                    rates: Mapping[sympy.Expr, sympy.Expr] | None = None) -> sympy.Expr:
     """Apply ``D`` or ``Int`` to an expression, using linearity.
 
     Constant factors (free of signals: parameters and initial values) are moved out,
-    sums are split, ``D(constant) = 0``, ``Int(constant) = constant*t`` and
-    ``D(Int(x)) = x``.
+    sums are split, ``D(constant) = 0``, ``Int(c) = c*Int(1)`` (``c`` times the time since
+    the start of the record) and ``D(Int(x)) = x``.
 
     Parameters
     ----------
@@ -291,6 +310,9 @@ def linear_operator(op: type[sympy.Function], arg: sympy.Expr,
         The argument.
     constants : frozenset of sympy.Symbol
         Symbols that do not vary with time.
+    rates : mapping, optional
+        Known time derivatives of symbols (the rates of observer states): ``D(x)`` is
+        replaced by ``rates[x]``.
 
     Returns
     -------
@@ -307,30 +329,74 @@ def linear_operator(op: type[sympy.Function], arg: sympy.Expr,
     for term in sympy.Add.make_args(arg):
         coeff, rest = _split_constant(term, constants)
         if rest == 1:
-            if op is Int:
-                out.append(coeff * T)
+            if op is Int:  # the integral from the start of the record, not c*t
+                out.append(coeff * Int(sympy.Integer(1)))
             continue
         if isinstance(rest, sympy.Add):
-            out.append(coeff * linear_operator(op, rest, constants))
+            out.append(coeff * linear_operator(op, rest, constants, rates))
         elif op is D and isinstance(rest, Int):
             out.append(coeff * rest.args[0])
+        elif op is D and rates and rest in rates:
+            out.append(coeff * rates[rest])
         else:
             out.append(coeff * op(rest))
     return sympy.Add(*out)
 
 
-def _relin(expr: sympy.Expr, consts: frozenset[sympy.Symbol]) -> sympy.Expr:
+def _relin(expr: sympy.Expr, consts: frozenset[sympy.Symbol],
+           rates: Mapping[sympy.Expr, sympy.Expr] | None = None) -> sympy.Expr:
+    """Re-apply the linearity of every D and Int in an expression (one bottom-up pass)."""
+    cache: dict[sympy.Basic, sympy.Basic] = {}
+
+    def rec(e: sympy.Basic) -> sympy.Basic:
+        if e.is_Atom:
+            return e
+        hit = cache.get(e)
+        if hit is not None:
+            return hit
+        args = e.args
+        new = tuple(rec(a) for a in args)
+        if isinstance(e, D | Int):
+            out = linear_operator(type(e), new[0], consts, rates)
+        elif new == args:
+            out = e
+        else:
+            out = e.func(*new)
+        cache[e] = out
+        return out
+
     if not expr.has(D, Int):
         return expr
-    if isinstance(expr, D | Int):
-        return linear_operator(type(expr), _relin(expr.args[0], consts), consts)
-    return expr.func(*[_relin(a, consts) for a in expr.args])
+    return rec(expr)  # type: ignore[return-value]
 
 
-def _tidy(expr: sympy.Expr, consts: frozenset[sympy.Symbol], expand: bool) -> sympy.Expr:
-    expr = _relin(expr, consts)
-    if expand and sympy.count_ops(expr) <= 400:
-        expr = _relin(sympy.expand(expr), consts)
+def _subst(expr: sympy.Expr, sub: Mapping[sympy.Symbol, sympy.Expr],
+           consts: frozenset[sympy.Symbol],
+           rates: Mapping[sympy.Expr, sympy.Expr] | None = None) -> sympy.Expr:
+    """Substitute resolved variables, applying D and Int to what they now contain."""
+    if not sub:
+        return expr
+    rep: dict[sympy.Basic, sympy.Expr] = dict(sub)
+    for o in expr.atoms(D, Int):
+        inner = o.args[0]
+        if inner.free_symbols & set(sub):
+            rep[o] = linear_operator(type(o), _subst(inner, sub, consts, rates), consts,
+                                     rates)
+    return expr.xreplace(rep)
+
+
+def _small(expr: sympy.Expr, limit: int) -> bool:
+    """Whether the expression tree has at most ``limit`` nodes (stops counting early)."""
+    for k, _ in enumerate(sympy.preorder_traversal(expr)):
+        if k >= limit:
+            return False
+    return True
+
+
+def _tidy(expr: sympy.Expr, consts: frozenset[sympy.Symbol], expand: bool,
+          rates: Mapping[sympy.Expr, sympy.Expr] | None = None) -> sympy.Expr:
+    if expand and _small(expr, 600):
+        expr = _relin(sympy.expand(expr), consts, rates)
     return expr
 
 
@@ -339,21 +405,34 @@ def _tidy(expr: sympy.Expr, consts: frozenset[sympy.Symbol], expand: bool) -> sy
 # ----------------------------------------------------------------------------------
 
 
-def _resolve(m: _Model, ranking: _Ranking, consts: frozenset[sympy.Symbol], expand: bool
-             ) -> dict[str, sympy.Expr]:
+def _resolve(m: _Model, ranking: _Ranking, consts: frozenset[sympy.Symbol]
+             ) -> tuple[dict[str, sympy.Expr], tuple[Observer, ...]]:
+    """Every computed variable in known signals (observer states stay symbols)."""
     resolved: dict[str, sympy.Expr] = {}
+    obs_of = {st: ob for ob in ranking.observers for st in ob.states}
+    rmap: dict[sympy.Expr, sympy.Expr] = {}
+    observers: list[Observer] = []
     for a in ranking.assignments:
+        if a.mode == "observer" and a.variable in obs_of \
+                and a.expr == m.symbols[a.variable]:
+            ob = obs_of[a.variable]
+            if a.variable == ob.states[0]:
+                sub = {m.symbols[u]: resolved[u] for u in ob.uses if u in resolved}
+                rates = tuple(_subst(r, sub, consts, rmap) for r in ob.rates)
+                observers.append(Observer(ob.name, ob.states, rates, ob.relations, ob.uses))
+                for st, r in zip(ob.states, rates, strict=True):
+                    rmap[m.symbols[st]] = r
+            resolved[a.variable] = m.symbols[a.variable]
+            continue
         sub = {m.symbols[u]: resolved[u] for u in a.uses if u in resolved}
-        expr = a.expr.xreplace(sub) if sub else a.expr
-        resolved[a.variable] = _relin(expr, consts)
-    _ = expand
-    return resolved
+        resolved[a.variable] = _subst(a.expr, sub, consts, rmap)
+    return resolved, tuple(observers)
 
 
 def _support(m: _Model, ranking: _Ranking, ri: int) -> tuple[set[int], set[str]]:
     by_var = {a.variable: a for a in ranking.assignments}
     loop_of: dict[str, tuple[str, ...]] = {}
-    for lp in ranking.loops:
+    for lp in ranking.groups:
         for v in lp:
             loop_of[v] = lp
     seen_r = {ri}
@@ -377,10 +456,12 @@ def _support(m: _Model, ranking: _Ranking, ri: int) -> tuple[set[int], set[str]]
 
 def _make_arr(dbg: DiagnosticBondGraph, m: _Model, ranking: _Ranking, ri: int, name: str,
               resolved: Mapping[str, sympy.Expr], consts: frozenset[sympy.Symbol],
-              expand: bool) -> ARR:
+              expand: bool, observers: Sequence[Observer] = ()) -> ARR:
     rel = m.relations[ri]
     sub = {m.symbols[u]: resolved[u] for u in rel.unknowns if u in resolved}
-    expr = _tidy(rel.expr.xreplace(sub), consts, expand)
+    rmap = {m.symbols[st]: r for ob in observers for st, r in zip(ob.states, ob.rates,
+                                                                   strict=True)}
+    expr = _tidy(_subst(rel.expr, sub, consts, rmap), consts, expand, rmap)
     support, _ = _support(m, ranking, ri)
     free = {s.name for s in expr.free_symbols}
     sensor_names = [s.name for s in m.sensors]
@@ -391,10 +472,21 @@ def _make_arr(dbg: DiagnosticBondGraph, m: _Model, ranking: _Ranking, ri: int, n
         o = m.relations[rj].owner
         if o not in elements:
             elements.append(o)
-    has_d, has_i = expr.has(D), expr.has(Int)
+    used_obs = _observers_used(free, observers)
+    obs_states = {st for ob in observers for st in ob.states}
+    has_d = expr.has(D) or any(r.has(D) for ob in observers if ob.name in used_obs
+                               for r in ob.rates)
+    has_i = expr.has(Int) or bool(used_obs) or any(
+        r.has(Int) for ob in observers if ob.name in used_obs for r in ob.rates)
     causality = ("mixed" if has_d and has_i else "derivative" if has_d
                  else "integral" if has_i else "algebraic")
-    unknowns = tuple(v for v in m.variables if v in free)
+    unknowns = tuple(v for v in m.variables if v in free and v not in obs_states)
+    initial = {n for n in free if n.endswith("(0)")}
+    for ob in observers:
+        if ob.name in used_obs:
+            initial |= {initial_symbol(st).name for st in ob.states}
+            for r in ob.rates:
+                initial |= {s.name for s in r.free_symbols if s.name.endswith("(0)")}
     return ARR(
         name=name, expr=expr, source=rel.owner, relation=rel.id,
         sensors=tuple(s for s in sensor_names if s in free),
@@ -403,9 +495,48 @@ def _make_arr(dbg: DiagnosticBondGraph, m: _Model, ranking: _Ranking, ri: int, n
         faults=tuple(f for f in order if f in faults),
         support=tuple(m.relations[rj].id for rj in sorted(support)),
         elements=tuple(elements),
-        initial=tuple(sorted(n for n in free if n.endswith("(0)"))),
-        causality=causality, unknowns=unknowns,
+        initial=tuple(sorted(initial)),
+        causality=causality, unknowns=unknowns, observers=tuple(used_obs),
+        derivative_order=max([_d_order(expr), *(_d_order(r) for ob in observers
+                                                if ob.name in used_obs for r in ob.rates)]),
     )
+
+
+def _d_order(expr: sympy.Expr) -> int:
+    """Deepest nesting of D in an expression."""
+    memo: dict[sympy.Basic, int] = {}
+
+    def rec(e: sympy.Basic) -> int:
+        if e.is_Atom:
+            return 0
+        if e in memo:
+            return memo[e]
+        inner = max((rec(a) for a in e.args), default=0)
+        out = inner + 1 if isinstance(e, D) else inner
+        memo[e] = out
+        return out
+
+    return rec(expr) if expr.has(D) else 0
+
+
+def _observers_used(free: set[str], observers: Sequence[Observer]) -> list[str]:
+    """Names of the observers an expression needs, with those their rates need."""
+    by_state = {st: ob for ob in observers for st in ob.states}
+    need: list[str] = []
+    stack = [n for n in free if n in by_state]
+    seen: set[str] = set()
+    while stack:
+        st = stack.pop()
+        ob = by_state[st]
+        if ob.name in seen:
+            continue
+        seen.add(ob.name)
+        for r in ob.rates:
+            stack.extend(s.name for s in r.free_symbols if s.name in by_state)
+    for ob in observers:
+        if ob.name in seen:
+            need.append(ob.name)
+    return need
 
 
 def _constants(m: _Model) -> frozenset[sympy.Symbol]:
@@ -419,7 +550,7 @@ def derive_arrs(
     *,
     sensors: Sequence[str | Sensor] | None = None,
     unknown_inputs: Sequence[str] = (),
-    causality: str = "derivative",
+    causality: str = "mixed",
     expand: bool = True,
 ) -> ARRSet:
     """Derive the ARRs of a model with its sensors (the base set).
@@ -434,8 +565,8 @@ def derive_arrs(
     unknown_inputs : sequence of str
         Inputs unknown to the diagnoser.
     causality : str
-        ``"derivative"`` (default; integral causality only where the structure needs it)
-        or ``"algebraic"`` (never integrate).
+        ``"mixed"`` (default: preferred derivative causality, integral causality only
+        where the structure needs it) or ``"derivative"`` (never integrate).
     expand : bool
         Expand each ARR (when small) into a sum of terms.
 
@@ -463,7 +594,7 @@ def derive_arrs(
      ('ARR_j_m', '-J*D(w) + Psi*i_a - TL - b*w')]
     """
     if isinstance(model, DiagnosticBondGraph):
-        if sensors is not None or unknown_inputs or causality != "derivative":
+        if sensors is not None or unknown_inputs or causality != "mixed":
             raise StructuralError(
                 "derive_arrs: sensors, unknown_inputs and causality are fixed by the "
                 "diagnostic bond graph; pass the bond graph instead to change them")
@@ -472,16 +603,18 @@ def derive_arrs(
         dbg = diagnostic_bond_graph(model, sensors=sensors, unknown_inputs=unknown_inputs,
                                     causality=causality)
     m = dbg._model
-    ranking = _rank(m, integral=dbg.causality == "derivative")
+    ranking = _rank(m, integral=dbg.causality == "mixed")
     consts = _constants(m)
-    resolved = _resolve(m, ranking, consts, expand)
-    arrs = tuple(_make_arr(dbg, m, ranking, m.index[rid], name, resolved, consts, expand)
-                 for name, rid in dbg.residuals.items())
+    resolved, observers = _resolve(m, ranking, consts)
+    arrs = tuple(_make_arr(dbg, m, ranking, m.index[rid], name, resolved, consts, expand,
+                           observers) for name, rid in dbg.residuals.items())
     incomplete = tuple(
         _make_arr(dbg, m, ranking, m.index[rid], f"incomplete_{m.relations[m.index[rid]].owner}",
-                  resolved, consts, expand) for rid in dbg.incomplete)
+                  resolved, consts, expand, observers) for rid in dbg.incomplete)
+    used = {o for a in arrs for o in a.observers}
     return ARRSet(dbg.name, arrs, "base", dbg.causality, dbg.structural_redundancy,
-                  incomplete, dbg.unresolved, 0, dbg)
+                  incomplete, dbg.unresolved, 0, dbg,
+                  tuple(o for o in observers if o.name in used))
 
 
 def extended_arrs(
@@ -490,6 +623,7 @@ def extended_arrs(
     sensors: Sequence[str | Sensor] | None = None,
     unknown_inputs: Sequence[str] = (),
     causality: str = "mixed",
+    selection: str = "auto",
     max_sets: int = 2000,
     expand: bool = True,
 ) -> ARRSet:
@@ -499,6 +633,12 @@ def extended_arrs(
     by the same propagation restricted to the set.  In ``"mixed"`` causality integrals of
     measured signals are allowed wherever needed; in ``"derivative"`` causality an MSO
     set whose residual would need an integral is skipped (counted in ``skipped``).
+
+    All MSO sets are enumerated for small redundancies.  Their number grows
+    combinatorially with the redundancy, so beyond that an *isolating* selection is made:
+    for every pair of faults that the structure can tell apart, one MSO set that does so
+    (a test selection in the sense of Frisk et al.), which reaches the same structural
+    isolability with far fewer residuals.
 
     Parameters
     ----------
@@ -510,6 +650,9 @@ def extended_arrs(
         Inputs unknown to the diagnoser.
     causality : str
         ``"mixed"`` (default) or ``"derivative"``.
+    selection : str
+        ``"all"`` (every MSO set), ``"isolating"`` (enough MSO sets for the structural
+        isolability) or ``"auto"`` (all when the structural redundancy is at most 5).
     max_sets : int
         Largest number of MSO sets to enumerate.
     expand : bool
@@ -539,6 +682,9 @@ def extended_arrs(
     """
     if causality not in ("mixed", "derivative"):
         raise StructuralError(f"causality must be 'mixed' or 'derivative', found {causality!r}")
+    if selection not in ("auto", "all", "isolating"):
+        raise StructuralError(
+            f"selection must be 'auto', 'all' or 'isolating', found {selection!r}")
     if isinstance(model, DiagnosticBondGraph):
         dbg = model
         if sensors is not None or unknown_inputs:
@@ -548,21 +694,79 @@ def extended_arrs(
         dbg = diagnostic_bond_graph(model, sensors=sensors, unknown_inputs=unknown_inputs)
     m = dbg._model
     consts = _constants(m)
-    sets = sorted(_msos(m, max_sets), key=lambda s: sorted(s))
+    if selection == "auto":
+        selection = "all" if dbg.structural_redundancy <= 5 else "isolating"
+    if selection == "all":
+        found = _msos(m, max_sets)
+    else:
+        found = _isolating_msos(m, dbg.fault_relations_index())
+    sets = sorted(found, key=lambda s: sorted(s))
     out: list[ARR] = []
+    all_obs: list[Observer] = []
     skipped = 0
+    integral = causality == "mixed"
     for k, s in enumerate(sets, start=1):
-        ranking = _rank(m, subset=s, integral=causality == "mixed")
+        ranking = _rank(m, subset=s, integral=integral)
         if len(ranking.residuals) != 1 or any(u not in ranking.known
                                               for ri in s for u in m.relations[ri].unknowns):
             skipped += 1
             continue
-        resolved = _resolve(m, ranking, consts, expand)
-        ri = ranking.residuals[0]
-        name = f"MSO{k}_{m.relations[ri].owner}"
-        out.append(_make_arr(dbg, m, ranking, ri, name, resolved, consts, expand))
+        arr, obs = _set_arr(dbg, m, ranking, ranking.residuals[0], f"MSO{k}", consts, expand)
+        out.append(arr)
+        all_obs.extend(obs)
+    if causality == "derivative":
+        # Some fault pairs are told apart in derivative causality only by residuals of
+        # larger (non-minimal) sets: add one residual per such pair, derived with the
+        # relations of the fault to decouple removed.
+        extra, obs = _decoupling_arrs(dbg, m, out, consts, expand)
+        out.extend(extra)
+        all_obs.extend(obs)
     return ARRSet(dbg.name, tuple(out), "extended", causality, dbg.structural_redundancy,
-                  (), dbg.unresolved, skipped, dbg)
+                  (), dbg.unresolved, skipped, dbg, tuple(all_obs))
+
+
+def _set_arr(dbg: DiagnosticBondGraph, m: _Model, ranking: _Ranking, ri: int, prefix: str,
+             consts: frozenset[sympy.Symbol], expand: bool) -> tuple[ARR, list[Observer]]:
+    resolved, observers = _resolve(m, ranking, consts)
+    # observers of different sets are different objects: name them per set
+    ren = {o.name: f"{o.name}_{prefix.lower()}" for o in observers}
+    observers = tuple(Observer(ren[o.name], o.states, o.rates, o.relations, o.uses)
+                      for o in observers)
+    name = f"{prefix}_{m.relations[ri].owner}"
+    arr = _make_arr(dbg, m, ranking, ri, name, resolved, consts, expand, observers)
+    return arr, [o for o in observers if o.name in arr.observers]
+
+
+def _decoupling_arrs(dbg: DiagnosticBondGraph, m: _Model, have: Sequence[ARR],
+                     consts: frozenset[sympy.Symbol], expand: bool
+                     ) -> tuple[list[ARR], list[Observer]]:
+    faults = dbg.fault_relations_index()
+    sig = [set(a.faults) for a in have]
+
+    def separated(fi: str, fj: str | None) -> bool:
+        return any(fi in s and (fj is None or fj not in s) for s in sig)
+
+    out: list[ARR] = []
+    obs: list[Observer] = []
+    allrel = set(range(len(m.relations)))
+    k = 0
+    for fj in (None, *faults):
+        need = [fi for fi in faults if fi != fj and not separated(fi, fj)]
+        if not need:
+            continue
+        subset = allrel - (set(faults[fj]) if fj is not None else set())
+        ranking = _rank(m, subset=subset, integral=False)
+        for ri in ranking.residuals:
+            support, _ = _support(m, ranking, ri)
+            fs = {f for rj in support for f in m.relations[rj].faults}
+            if not any(fi in fs for fi in need if not separated(fi, fj)):
+                continue
+            k += 1
+            arr, o = _set_arr(dbg, m, ranking, ri, f"DEC{k}", consts, expand)
+            out.append(arr)
+            obs.extend(o)
+            sig.append(set(arr.faults))
+    return out, obs
 
 
 def _tex_name(name: str) -> str:

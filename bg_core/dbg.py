@@ -60,6 +60,7 @@ __all__ = [
     "T",
     "Relation",
     "Assignment",
+    "Observer",
     "DiagnosticBondGraph",
     "diagnostic_bond_graph",
     "causal_paths",
@@ -194,8 +195,9 @@ class Assignment:
         Identifier of the relation used.
     mode : str
         ``algebraic``, ``derivative`` (a storage element in derivative causality, or a
-        law solved through a ``D``), ``integral`` (storage kept in integral causality) or
-        ``loop`` (solved jointly with the other variables of an algebraic loop).
+        law solved through a ``D``), ``integral`` (storage kept in integral causality),
+        ``loop`` (solved jointly with the other variables of an algebraic loop) or
+        ``observer`` (part of a block integrated numerically, see :class:`Observer`).
     expr : sympy.Expr
         The variable's value in other variables and known symbols.
     uses : tuple of str
@@ -206,6 +208,36 @@ class Assignment:
     relation: str
     mode: str
     expr: sympy.Expr
+    uses: tuple[str, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Observer:
+    """Storage states computed by integrating their own dynamics from known signals.
+
+    Where no propagation step eliminates an unmeasured storage state (it feeds back on
+    itself: ``dx/dt = f(x, known)``), the diagnostic bond graph keeps it as a numerically
+    computed quantity, as Samantaray et al. (2006) do: the residual evaluation integrates
+    ``rates`` from the initial values ``x(0)``.
+
+    Parameters
+    ----------
+    name : str
+        ``obs<k>``.
+    states : tuple of str
+        The storage states integrated.
+    rates : tuple of sympy.Expr
+        Their time derivatives, in the states, other variables and known signals.
+    relations : tuple of str
+        The relations of the block.
+    uses : tuple of str
+        Variables (outside the block) the rates use.
+    """
+
+    name: str
+    states: tuple[str, ...]
+    rates: tuple[sympy.Expr, ...]
+    relations: tuple[str, ...]
     uses: tuple[str, ...]
 
 
@@ -248,11 +280,14 @@ class DiagnosticBondGraph:
         Bonds whose effort and flow are imposed from the same end.
     algebraic_loops : tuple of tuple of str
         Variables of each algebraic loop solved jointly.
+    observers : tuple of Observer
+        Storage states kept as numerically integrated quantities.
     structural_redundancy : int
         Redundancy of the structurally over-determined part (mixed causality).
     causality : str
-        ``"derivative"`` (integration only where nothing else computes a variable) or
-        ``"algebraic"`` (no integration: a variable that needs one stays unresolved).
+        ``"mixed"`` (derivative preferred; integral causality and observers only where
+        nothing else computes a variable) or ``"derivative"`` (no integration: a variable
+        that needs one stays unresolved).
     """
 
     name: str
@@ -271,6 +306,7 @@ class DiagnosticBondGraph:
     storage: Mapping[str, str]
     bicausal: tuple[str, ...]
     algebraic_loops: tuple[tuple[str, ...], ...]
+    observers: tuple[Observer, ...]
     structural_redundancy: int
     causality: str
     _model: _Model = field(repr=False, compare=False)
@@ -328,6 +364,17 @@ class DiagnosticBondGraph:
         order = _fault_order(self)
         return {f: tuple(out[f]) for f in order if f in out}
 
+    def fault_relations_index(self) -> dict[str, tuple[int, ...]]:
+        """Fault candidate to the positions of its relations in ``relations``.
+
+        Returns
+        -------
+        dict
+            Fault name to relation indices.
+        """
+        index = self._model.index
+        return {f: tuple(index[r] for r in rs) for f, rs in self.fault_relations().items()}
+
     def signal_graph(self) -> nx.DiGraph:
         """The causal signal graph of the diagnostic bond graph.
 
@@ -368,7 +415,8 @@ class DiagnosticBondGraph:
                 if s not in g:
                     g.add_node(s, kind="initial")
                 g.add_edge(s, a.variable, relation=r.id, element=r.owner, mode=a.mode)
-            if a.mode == "integral":
+            if a.mode == "integral" or (a.mode == "observer"
+                                        and a.expr == sympy.Symbol(a.variable)):
                 x0 = initial_symbol(a.variable).name
                 g.add_node(x0, kind="initial")
                 g.add_edge(x0, a.variable, relation=r.id, element=r.owner, mode=a.mode)
@@ -397,6 +445,7 @@ class _Model:
     symbols: dict[str, sympy.Symbol]
     rate_state: dict[int, str]  # rate relation index -> its state variable
     priority: list[int]
+    solvable: list[frozenset[str]]  # the port variables each relation may compute
     bond_vars: dict[str, tuple[str, str]]
     class_junctions: dict[str, frozenset[str]]
     var_owner: dict[str, tuple[str, ...]]
@@ -408,11 +457,11 @@ class _Model:
     parameters: tuple[str, ...]
     param_order: tuple[str, ...]
     input_order: tuple[str, ...]
-    _solutions: dict[tuple[int, str], tuple[sympy.Expr, str] | None] = field(
+    _solutions: dict[tuple[int, str], tuple[sympy.Expr, str, bool] | None] = field(
         default_factory=dict)
 
-    def solve(self, ri: int, var: str) -> tuple[sympy.Expr, str] | None:
-        """Solve relation ``ri`` for ``var``: (expression, mode) or None."""
+    def solve(self, ri: int, var: str) -> tuple[sympy.Expr, str, bool] | None:
+        """Solve relation ``ri`` for ``var``: (expression, mode, safe) or None."""
         key = (ri, var)
         if key not in self._solutions:
             self._solutions[key] = _solve_relation(self, ri, var)
@@ -422,7 +471,10 @@ class _Model:
 # Priority of the step that computes a variable (smaller first).  The balance of a
 # junction that carries a detector comes after the others, so that it tends to be left
 # over as the residual sink (the junction form of the ARRs).
-_P_SENSOR, _P_SOURCE, _P_LAW, _P_BALANCE, _P_SENSED_BALANCE, _P_INTEGRAL = 0, 1, 2, 3, 4, 5
+# A solution that divides by a signal (a modulated modulus, a measured current) or inverts
+# a nonlinear law can be singular on data, so it comes last, after integration.
+_P_SENSOR, _P_SOURCE, _P_LAW, _P_BALANCE, _P_SENSED_BALANCE, _P_INTEGRAL, _P_UNSAFE = (
+    0, 1, 2, 3, 4, 5, 6)
 
 
 def _flow_sign(bond: Bond, element: str) -> int:
@@ -534,8 +586,12 @@ def _build_model(
     def flo(b: Bond) -> sympy.Symbol:
         return sym(bond_vars[b.name][1])
 
+    solvable: list[frozenset[str]] = []
+    cur_ports: list[sympy.Symbol] = []
+
     def add(owner: str, role: str, expr: sympy.Expr, prio: int, *,
-            sensor: str | None = None, state: str | None = None) -> None:
+            sensor: str | None = None, state: str | None = None,
+            ports: Iterable[sympy.Symbol] = ()) -> None:
         rid = f"{owner}:{role}"
         free = sorted((s.name for s in expr.free_symbols), key=str)
         unknowns = tuple(n for n in free if n not in known)
@@ -546,6 +602,8 @@ def _build_model(
             rate_state[len(relations)] = state
         relations.append(Relation(rid, owner, role, expr, unknowns, faults))
         priority.append(prio)
+        allowed = {x.name for x in (ports or cur_ports)} | {u for u in unknowns if u in unknown}
+        solvable.append(frozenset(allowed & set(unknowns)))
 
     # states first, so that modulated expressions can refer to them
     for name, el in bg.elements.items():
@@ -571,6 +629,10 @@ def _build_model(
     for name, el in bg.elements.items():
         k = el.kind
         bonds = bg.bonds_of(name)
+        # a relation computes only variables of its own element's bonds and states; a
+        # modulating signal (another element's state in an expression) is an input to it
+        cur_ports = [*(eff(b) for b in bonds), *(flo(b) for b in bonds),
+                     *(sym(st) for st in storage_elements.get(name, ()))]
         if k in (ElementKind.SE, ElementKind.MSE):
             (b,) = bonds
             add(name, "source", eff(b) - el.exprs["effort"], _P_SOURCE)
@@ -676,7 +738,7 @@ def _build_model(
         if not tb:
             raise ElementError(f"sensor {s.name!r}: element {s.at!r} has no bond to measure")
         var = eff(tb[0]) if s.kind is ElementKind.DE else flo(tb[0])
-        add(s.name, "sensor", sym(s.name) - var, _P_SENSOR, sensor=s.name)
+        add(s.name, "sensor", sym(s.name) - var, _P_SENSOR, sensor=s.name, ports=[var])
         signal_sources[s.name] = "SSe" if s.kind is ElementKind.DE else "SSf"
 
     ids = [r.id for r in relations]
@@ -711,6 +773,7 @@ def _build_model(
         symbols=syms,
         rate_state=rate_state,
         priority=priority,
+        solvable=solvable,
         bond_vars=bond_vars,
         class_junctions=class_junctions,
         var_owner={k: tuple(v) for k, v in var_owner.items()},
@@ -734,21 +797,26 @@ def _replace_ops(expr: sympy.Expr) -> tuple[sympy.Expr, dict[sympy.Symbol, sympy
     return expr.xreplace(rep), {v: k for k, v in rep.items()}
 
 
-def _solve_relation(m: _Model, ri: int, var: str) -> tuple[sympy.Expr, str] | None:
+def _solve_relation(m: _Model, ri: int, var: str) -> tuple[sympy.Expr, str, bool] | None:
     rel = m.relations[ri]
+    if var not in m.solvable[ri]:
+        return None
     v = m.symbols[var]
     if ri in m.rate_state and m.rate_state[ri] == var:
         # D(x) = rate  ->  x = x(0) + Int(rate)
         rate = rel.expr + D(v)
-        return initial_symbol(var) + Int(rate), "integral"
+        return initial_symbol(var) + Int(rate), "integral", True
     expr, back = _replace_ops(rel.expr)
     if v not in expr.free_symbols:
         return None  # the variable only appears under an operator
     sol: sympy.Expr | None = None
     coeff = sympy.diff(expr, v)
+    safe = False
     if v not in coeff.free_symbols and coeff != 0:
         rest = expr.xreplace({v: sympy.Integer(0)})
         sol = -rest / coeff
+        params = {sympy.Symbol(p) for p in m.param_order}
+        safe = coeff.free_symbols <= params
     elif sympy.count_ops(expr) <= 60:
         try:
             sols = sympy.solve(expr, v, dict=False)
@@ -761,7 +829,7 @@ def _solve_relation(m: _Model, ri: int, var: str) -> tuple[sympy.Expr, str] | No
     if back:
         sol = sol.xreplace(back)
     mode = "derivative" if sol.has(D) else "algebraic"
-    return sol, mode
+    return sol, mode, safe
 
 
 # ----------------------------------------------------------------------------------
@@ -777,6 +845,8 @@ class _Ranking:
     used: set[int]
     loops: list[tuple[str, ...]]
     pending: list[int]
+    observers: list[Observer]
+    groups: list[tuple[str, ...]]
 
 
 def _rank(
@@ -785,6 +855,8 @@ def _rank(
     *,
     integral: bool = True,
     symbolic: bool = True,
+    given: Iterable[str] = (),
+    blocks: bool = True,
 ) -> _Ranking:
     """Propagate known variables through the relations (see the module docstring)."""
     rels = m.relations
@@ -801,6 +873,8 @@ def _rank(
     residuals: list[int] = []
     assignments: list[Assignment] = []
     loops: list[tuple[str, ...]] = []
+    observers: list[Observer] = []
+    groups: list[tuple[str, ...]] = []
     heap: list[tuple[int, int]] = []
     failed: set[tuple[int, str]] = set()
 
@@ -817,6 +891,12 @@ def _rank(
             if not integral:
                 return
             prio = _P_INTEGRAL
+        else:
+            sol = m.solve(ri, u)
+            if sol is None:
+                return
+            if not sol[2]:
+                prio = _P_UNSAFE
         heapq.heappush(heap, (prio, ri))
 
     def learn(var: str) -> None:
@@ -831,6 +911,12 @@ def _rank(
             elif count[rj] == 1:
                 push(rj)
 
+    for v in given:
+        if v in known:
+            continue
+        known.add(v)
+        for rj in var_rel.get(v, ()):
+            count[rj] -= 1
     for ri in active:
         if count[ri] == 0:
             residuals.append(ri)
@@ -845,38 +931,60 @@ def _rank(
             u = single_unknown(ri)
             if (ri, u) in failed:
                 continue
-            sol = m.solve(ri, u) if symbolic or ri in m.rate_state else _structural(m, ri, u)
+            sol = m.solve(ri, u)
             if sol is None:
                 failed.add((ri, u))
                 continue
-            expr, mode = sol
+            expr, mode, _safe = sol
             used.add(ri)
             uses = tuple(sorted((s.name for s in expr.free_symbols if s.name in var_rel
                                  and s.name != u), key=str)) if symbolic else ()
             assignments.append(Assignment(u, rels[ri].id, mode, expr, uses))
             learn(u)
-        block = _find_loop(m, active, used, known, failed)
-        if block is None:
+        block = _find_loop(m, active, used, known, failed) if blocks else None
+        if block is not None:
+            ris, vs, sol_map = block
+            loops.append(tuple(vs))
+            groups.append(tuple(vs))
+            for ri in ris:
+                used.add(ri)
+            for ri, v in zip(ris, vs, strict=True):
+                expr = sol_map[v]
+                uses = tuple(sorted((s.name for s in expr.free_symbols if s.name in var_rel
+                                     and s.name not in vs), key=str))
+                assignments.append(Assignment(v, rels[ri].id, "loop", expr, uses))
+            for v in vs:
+                learn(v)
+            continue
+        dyn = _find_dynamic(m, active, used, known) if integral and blocks else None
+        if dyn is None:
             break
-        ris, vs, sol_map = block
-        loops.append(tuple(vs))
+        ris, match, states, sol_map, rates = dyn
+        name = f"obs{len(observers) + 1}"
+        block_vars = tuple(match[ri] for ri in ris)
+        ext = sorted({s.name for e in (*rates, *sol_map.values()) for s in e.free_symbols
+                      if s.name in var_rel and s.name not in block_vars}, key=str)
+        observers.append(Observer(name, tuple(states), tuple(rates),
+                                  tuple(rels[ri].id for ri in ris), tuple(ext)))
+        groups.append(block_vars)
         for ri in ris:
             used.add(ri)
-        for ri, v in zip(ris, vs, strict=True):
-            expr = sol_map[v]
-            uses = tuple(sorted((s.name for s in expr.free_symbols if s.name in var_rel
-                                 and s.name not in vs), key=str))
-            assignments.append(Assignment(v, rels[ri].id, "loop", expr, uses))
-        for v in vs:
+        for ri in ris:
+            v = match[ri]
+            if v in states:
+                assignments.append(Assignment(v, rels[ri].id, "observer", m.symbols[v],
+                                              tuple(ext)))
+            else:
+                expr = sol_map[v]
+                uses = tuple(sorted((s.name for s in expr.free_symbols if s.name in var_rel
+                                     and s.name != v), key=str))
+                assignments.append(Assignment(v, rels[ri].id, "observer", expr, uses))
+        for v in block_vars:
             learn(v)
     pending = [ri for ri in active if ri not in used]
     _ = active_set
-    return _Ranking(assignments, sorted(residuals), known, used, loops, pending)
-
-
-def _structural(m: _Model, ri: int, var: str) -> tuple[sympy.Expr, str] | None:
-    """Solvability without building the solution (placement fast path)."""
-    return m.solve(ri, var)
+    return _Ranking(assignments, sorted(residuals), known, used, loops, pending, observers,
+                    groups)
 
 
 def _find_loop(
@@ -893,7 +1001,7 @@ def _find_loop(
     for ri in cand:
         g.add_node(("r", ri))
         for u in rels[ri].unknowns:
-            if u not in known:
+            if u not in known and u in m.solvable[ri]:
                 g.add_edge(("r", ri), ("v", u))
                 var_nodes.add(("v", u))
     if not var_nodes:
@@ -932,6 +1040,173 @@ def _find_loop(
     return None
 
 
+def _total_derivative(expr: sympy.Expr, rates: Mapping[sympy.Symbol, sympy.Symbol],
+                      consts: set[sympy.Symbol]) -> sympy.Expr:
+    """d/dt of an expression by the chain rule; integrated states get rate symbols."""
+    out = sympy.Integer(0)
+    for s in sorted(expr.free_symbols, key=str):
+        if s in consts:
+            continue
+        ds = sympy.diff(expr, s)
+        if ds == 0:
+            continue
+        if s == T:
+            out += ds
+        elif s in rates:
+            out += ds * rates[s]
+        else:
+            out += ds * D(s)
+    return out
+
+
+def _find_dynamic(
+    m: _Model, active: Sequence[int], used: set[int], known: set[str],
+) -> tuple[list[int], dict[int, str], list[str], dict[str, sympy.Expr],
+           list[sympy.Expr]] | None:
+    """Find the smallest closed block that an observer (an ODE in storage states) solves.
+
+    A rate relation may be matched to its state (integral causality: the state is
+    integrated) or to its rate variable (derivative causality inside the block, as a
+    storage element rigidly tied to another).  With the integrated states given, the rest
+    of the block is solved by propagation; derivatives of state expressions are expanded
+    by the chain rule and the state rates solved for (an index-one implicit ODE).
+    """
+    import numpy as np
+    from scipy.optimize import linear_sum_assignment
+
+    rels = m.relations
+    cand = [ri for ri in active if ri not in used]
+    cols: dict[str, int] = {}
+    edges: list[tuple[int, int, float]] = []
+    for i, ri in enumerate(cand):
+        for u in rels[ri].unknowns:
+            if u in known:
+                continue
+            if ri in m.rate_state and u == m.rate_state[ri]:
+                cost = 0.0  # integral causality: preferred inside an observer
+            elif u in m.solvable[ri]:
+                cost = 1.0
+            else:
+                continue
+            edges.append((i, cols.setdefault(u, len(cols)), cost))
+    if not cols or not cand:
+        return None
+    big = 1e6
+    c = np.full((len(cand), len(cols)), big)
+    for i, j, cost in edges:
+        c[i, j] = cost
+    ri_idx, cj_idx = linear_sum_assignment(c)
+    names = list(cols)
+    match_r = {cand[i]: names[j] for i, j in zip(ri_idx, cj_idx, strict=True)
+               if c[i, j] < big}
+    match_v = {v: r for r, v in match_r.items()}
+    dg = nx.DiGraph()
+    dg.add_nodes_from(match_r)
+    for ri in match_r:
+        for u in rels[ri].unknowns:
+            if u in known:
+                continue
+            rj = match_v.get(u)
+            if rj is not None and rj != ri:
+                dg.add_edge(rj, ri)
+    cond = nx.condensation(dg)
+    comps = []
+    for c in cond.nodes:
+        if cond.in_degree(c) != 0:
+            continue
+        members = sorted(cond.nodes[c]["members"])
+        if not any(ri in m.rate_state and match_r[ri] == m.rate_state[ri] for ri in members):
+            continue
+        vset = {match_r[ri] for ri in members}
+        if all(u in known or u in vset for ri in members for u in rels[ri].unknowns):
+            comps.append((len(members), members[0], members))
+    params = {sympy.Symbol(p) for p in m.param_order}
+    for _, _, members in sorted(comps):
+        found = _observer_block(m, members, match_r, known, params)
+        if found is not None:
+            states, sol, rates = found
+            return members, {ri: match_r[ri] for ri in members}, states, sol, rates
+    return None
+
+
+def _observer_block(m: _Model, members: list[int], match_r: Mapping[int, str],
+                    known: set[str], params: set[sympy.Symbol]
+                    ) -> tuple[list[str], dict[str, sympy.Expr], list[sympy.Expr]] | None:
+    rels = m.relations
+    int_rel = [ri for ri in members if ri in m.rate_state and match_r[ri] == m.rate_state[ri]]
+    states = [m.rate_state[ri] for ri in int_rel]
+    alg = [ri for ri in members if ri not in int_rel]
+    others = [match_r[ri] for ri in alg]
+    rate_sym = {m.symbols[st]: sympy.Dummy(f"rate_{st}") for st in states}
+    consts = set(params) | {initial_symbol(v) for v in m.variables}
+    sol: dict[str, sympy.Expr] = {}
+    if alg:
+        inner = _rank(m, subset=alg, integral=False, given=(*known, *states), blocks=True)
+        if inner.residuals or inner.observers or any(v not in inner.known for v in others):
+            return None
+        for a in inner.assignments:
+            expr = a.expr.xreplace({m.symbols[u]: sol[u] for u in a.uses if u in sol})
+            ops = expr.atoms(D)
+            if ops:
+                expr = expr.xreplace({o: _total_derivative(o.args[0], rate_sym, consts)
+                                      for o in ops})
+            if expr.has(Int):
+                return None
+            sol[a.variable] = expr
+    rates = []
+    for ri in int_rel:
+        st = m.symbols[m.rate_state[ri]]
+        rate = (rels[ri].expr + D(st)).xreplace({m.symbols[v]: e for v, e in sol.items()})
+        rates.append(rate)
+    rs = list(rate_sym.values())
+    if any(r.has(*rs) for r in (*rates, *sol.values())):
+        eqs = [rs[k] - rates[k] for k in range(len(rs))]
+        if any(sympy.diff(e, x).has(*rs) for e in eqs for x in rs):
+            return None
+        a_mat, b_vec = sympy.linear_eq_to_matrix(eqs, rs)
+        n = len(rs)
+        if _singular(a_mat):
+            return None
+        xsol = a_mat.LUsolve(b_vec)
+        if n <= 4:
+            xsol = xsol.applyfunc(sympy.cancel)
+        rmap = {rs[k]: xsol[k] for k in range(n)}
+        rates = [xsol[k] for k in range(n)]
+        sol = {v: e.xreplace(rmap) for v, e in sol.items()}
+    if any(r.has(D) for r in rates):
+        # derivatives of known signals inside the dynamics: allowed (evaluated on data)
+        pass
+    return states, sol, rates
+
+
+def _singular(a: sympy.Matrix) -> bool:
+    """Whether a square symbolic matrix is singular (structurally or identically).
+
+    Small matrices use the determinant; larger ones the rank at two random points of
+    their symbols (an identically singular matrix is singular at every point, and a
+    regular one at almost none), which avoids symbolic row reduction.
+    """
+    n = a.shape[0]
+    if n <= 3:
+        return bool(sympy.simplify(a.det()) == 0)
+    import numpy as np
+
+    syms = sorted(a.free_symbols, key=str)
+    rng = np.random.default_rng(12345)
+    for _ in range(2):
+        point = {s: float(v) for s, v in zip(syms, rng.uniform(0.5, 2.0, len(syms)),
+                                              strict=True)}
+        try:
+            num = np.array(a.xreplace(point).evalf(), dtype=float)
+        except (TypeError, ValueError):
+            return bool(a.rank() < n)
+        if not np.all(np.isfinite(num)):
+            continue
+        if np.linalg.matrix_rank(num) == n:
+            return False
+    return True
+
+
 def _solve_block(m: _Model, ris: list[int], vs: list[str]) -> dict[str, sympy.Expr] | None:
     rels = m.relations
     syms = [m.symbols[v] for v in vs]
@@ -948,7 +1223,7 @@ def _solve_block(m: _Model, ris: list[int], vs: list[str]) -> dict[str, sympy.Ex
     if linear:
         a, rhs = sympy.linear_eq_to_matrix(eqs, syms)
         n = len(syms)
-        if (a.det() == 0) if n <= 4 else (a.rank() < n):
+        if _singular(a):
             return None
         sol = a.LUsolve(rhs)
         if n <= 6:
@@ -975,31 +1250,49 @@ def _incidence(m: _Model, subset: Iterable[int]) -> dict[int, tuple[str, ...]]:
 
 
 def _mplus(inc: Mapping[int, Sequence[str]]) -> tuple[frozenset[int], frozenset[str]]:
-    """Over-determined part (M+) of a structure: relations and their variables."""
+    """Over-determined part (M+) of a structure: relations and their variables.
+
+    A maximum matching (scipy's Hopcroft-Karp) followed by the alternating-path search
+    from the unmatched relations (Dulmage-Mendelsohn).
+    """
     if not inc:
         return frozenset(), frozenset()
-    g = nx.Graph()
-    rows = [("r", ri) for ri in inc]
-    g.add_nodes_from(rows)
-    for ri, vs in inc.items():
-        for v in vs:
-            g.add_edge(("r", ri), ("v", v))
-    matching = nx.bipartite.hopcroft_karp_matching(g, top_nodes=rows)
-    start = [r for r in rows if r not in matching]
+    import numpy as np
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import maximum_bipartite_matching
+
+    rows = list(inc)
+    var_index: dict[str, int] = {}
+    indptr = [0]
+    indices: list[int] = []
+    for ri in rows:
+        for u in inc[ri]:
+            indices.append(var_index.setdefault(u, len(var_index)))
+        indptr.append(len(indices))
+    if not var_index:
+        return frozenset(rows), frozenset()
+    a = csr_matrix((np.ones(len(indices), dtype=np.int8), np.asarray(indices, dtype=np.int32),
+                    np.asarray(indptr, dtype=np.int32)), shape=(len(rows), len(var_index)))
+    match = maximum_bipartite_matching(a, perm_type="column")
+    col_row = np.full(len(var_index), -1, dtype=np.int64)
+    matched = np.flatnonzero(match >= 0)
+    col_row[match[matched]] = matched
+    start = [i for i in range(len(rows)) if match[i] < 0]
     seen_r = set(start)
-    seen_v: set[tuple[str, str]] = set()
+    seen_c: set[int] = set()
     stack = list(start)
     while stack:
-        r = stack.pop()
-        for v in g[r]:
-            if v in seen_v:
+        i = stack.pop()
+        for j in indices[indptr[i]:indptr[i + 1]]:
+            if j in seen_c:
                 continue
-            seen_v.add(v)
-            r2 = matching.get(v)
-            if r2 is not None and r2 not in seen_r:
+            seen_c.add(j)
+            r2 = int(col_row[j])
+            if r2 >= 0 and r2 not in seen_r:
                 seen_r.add(r2)
                 stack.append(r2)
-    return frozenset(r[1] for r in seen_r), frozenset(v[1] for v in seen_v)
+    names = list(var_index)
+    return frozenset(rows[i] for i in seen_r), frozenset(names[j] for j in seen_c)
 
 
 def overdetermined_part(dbg: DiagnosticBondGraph) -> tuple[str, ...]:
@@ -1024,7 +1317,7 @@ def overdetermined_part(dbg: DiagnosticBondGraph) -> tuple[str, ...]:
     --------
     >>> from bg_core.examples import load_example
     >>> len(overdetermined_part(diagnostic_bond_graph(load_example("dc_motor"))))
-    15
+    14
     """
     m = dbg._model
     rel, _ = _mplus(_incidence(m, range(len(m.relations))))
@@ -1102,6 +1395,84 @@ def minimal_overdetermined_sets(
     found = _msos(m, max_sets)
     out = [tuple(m.relations[ri].id for ri in sorted(s)) for s in found]
     return tuple(sorted(out, key=lambda s: sorted(m.index[r] for r in s)))
+
+
+def _mso_containing(m: _Model, pso: frozenset[int], target: int,
+                    order: Sequence[int] | None = None) -> frozenset[int] | None:
+    """One MSO set inside the PSO set ``pso`` that contains relation ``target``.
+
+    Relations are tried for removal in ``order`` (default: last model position first).
+    """
+    s = pso
+    if target not in s:
+        return None
+    unknowns = [set(r.unknowns) for r in m.relations]
+    while True:
+        phi = len(s) - len(set().union(*(unknowns[ri] for ri in s)))
+        if phi <= 1:
+            return s if phi == 1 else None
+        seq = sorted(s, reverse=True) if order is None else [ri for ri in order if ri in s]
+        for ri in seq:
+            if ri == target:
+                continue
+            child, _ = _mplus(_incidence(m, s - {ri}))
+            if target in child:
+                s = child
+                break
+        else:  # pragma: no cover - a PSO set always has a removable relation
+            return None
+
+
+def _isolating_msos(m: _Model, faults: Mapping[str, Sequence[int]],
+                    realizable: Any = None, tries: int = 6) -> list[frozenset[int]]:
+    """MSO sets that together reach the structural single-fault isolability.
+
+    For every fault ``j`` and every fault ``i`` detectable once ``j``'s relations are
+    removed, one MSO set without ``j``'s relations and with one of ``i``'s is kept,
+    unless an MSO set already kept does that.  With ``realizable`` (a predicate on an
+    MSO set), sets it rejects are not kept and other removal orders are tried.
+    """
+    import random
+
+    rng = random.Random(20240611)
+    rejected: set[frozenset[int]] = set()
+    allrel = frozenset(range(len(m.relations)))
+    chosen: list[frozenset[int]] = []
+    fsets = {f: frozenset(r) for f, r in faults.items()}
+
+    def covers(s: frozenset[int], fi: str, fj: str | None) -> bool:
+        return bool(s & fsets[fi]) and (fj is None or not (s & fsets[fj]))
+
+    for fj in [None, *faults]:
+        base = allrel if fj is None else allrel - fsets[fj]
+        pso, _ = _mplus(_incidence(m, base))
+        if not pso:
+            continue
+        for fi in faults:
+            if fi == fj or not (pso & fsets[fi]):
+                continue
+            if any(covers(s, fi, fj) for s in chosen):
+                continue
+            done = False
+            for attempt in range(tries if realizable is not None else 1):
+                order = None
+                if attempt:
+                    order = sorted(pso)
+                    rng.shuffle(order)
+                for target in sorted(pso & fsets[fi]):
+                    mso = _mso_containing(m, pso, target, order)
+                    if mso is None or mso in rejected:
+                        continue
+                    if realizable is not None and mso not in chosen and not realizable(mso):
+                        rejected.add(mso)
+                        continue
+                    if mso not in chosen:
+                        chosen.append(mso)
+                    done = True
+                    break
+                if done:
+                    break
+    return chosen
 
 
 def _msos(m: _Model, max_sets: int) -> list[frozenset[int]]:
@@ -1189,7 +1560,7 @@ def _storage_forms(m: _Model, ranking: _Ranking) -> dict[str, str]:
                 continue
             mode = mode_of.get(rid)
             ri = m.index[rid]
-            if mode == "integral":
+            if mode in ("integral", "observer"):
                 forms.add("integral")
             elif mode is not None or ri in ranking.residuals:
                 forms.add("derivative")
@@ -1249,7 +1620,7 @@ def diagnostic_bond_graph(
     *,
     sensors: Sequence[str | Sensor] | None = None,
     unknown_inputs: Sequence[str] = (),
-    causality: str = "derivative",
+    causality: str = "mixed",
 ) -> DiagnosticBondGraph:
     """Build the diagnostic bond graph of a model and its sensors.
 
@@ -1271,8 +1642,9 @@ def diagnostic_bond_graph(
         sensor measures instead).  They become unknown variables; each one that a
         sensor makes computable costs one ARR.
     causality : str
-        ``"derivative"`` (default): integral causality only where no derivative or
-        algebraic step computes a variable.  ``"algebraic"``: never integrate, so that
+        ``"mixed"`` (default): preferred derivative causality, with integral causality
+        (and observers) only where no derivative or algebraic step computes a variable.
+        ``"derivative"``: never integrate, so that
         every ARR is realisable in derivative causality; storage that would need it is
         left unresolved.
 
@@ -1302,16 +1674,16 @@ def diagnostic_bond_graph(
     >>> dict(dbg.storage), dict(dbg.signal_sources)
     ({'L_a': 'derivative', 'J_r': 'derivative'}, {'i_a': 'SSf', 'w': 'SSf'})
     """
-    if causality not in ("derivative", "algebraic"):
+    if causality not in ("mixed", "derivative"):
         raise StructuralError(
-            f"causality must be 'derivative' or 'algebraic', found {causality!r}")
+            f"causality must be 'mixed' or 'derivative', found {causality!r}")
     chosen = _select_sensors(bg, sensors)
     m = _build_model(bg, chosen, unknown_inputs)
     return _make_dbg(bg, m, causality)
 
 
 def _make_dbg(bg: BondGraph, m: _Model, causality: str) -> DiagnosticBondGraph:
-    ranking = _rank(m, integral=causality == "derivative")
+    ranking = _rank(m, integral=causality == "mixed")
     mplus, mvars = _mplus(_incidence(m, range(len(m.relations))))
     unresolved = tuple(v for v in m.variables if v not in ranking.known
                        and any(v in r.unknowns for r in m.relations))
@@ -1334,6 +1706,7 @@ def _make_dbg(bg: BondGraph, m: _Model, causality: str) -> DiagnosticBondGraph:
         storage=MappingProxyType(_storage_forms(m, ranking)),
         bicausal=_bicausal(bg, m, ranking),
         algebraic_loops=tuple(ranking.loops),
+        observers=tuple(ranking.observers),
         structural_redundancy=len(mplus) - len(mvars),
         causality=causality,
         _model=m,

@@ -326,7 +326,7 @@ def fault_signature_matrix(
     >>> from bg_core.arr import derive_arrs
     >>> fsm = fault_signature_matrix(derive_arrs(load_example("two_tank")))
     >>> fsm.row("R12"), fsm.classes()
-    ((1, 1), (('C1', 'Qp'), ('R12', 'p1', 'p2'), ('C2', 'R2')))
+    ((1, 1), (('C1', 'Qp'), ('C2', 'R2'), ('R12', 'p1', 'p2')))
     """
     if by not in ("fault", "component"):
         raise StructuralError(f"by must be 'fault' or 'component', found {by!r}")
