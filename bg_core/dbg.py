@@ -620,6 +620,7 @@ def _build_model(
             storage_elements[name] = sts
     for u in unknown:
         var_kind[u] = "input"
+        sym(u)
     clash = sorted(set(states) & (set(params) | set(inputs)))
     if clash:
         raise StructuralError(
