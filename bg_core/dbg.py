@@ -446,6 +446,7 @@ class _Model:
     rate_state: dict[int, str]  # rate relation index -> its state variable
     priority: list[int]
     solvable: list[frozenset[str]]  # the port variables each relation may compute
+    sensed_by: dict[int, frozenset[int]]  # balance -> sensor relations on its junction
     bond_vars: dict[str, tuple[str, str]]
     class_junctions: dict[str, frozenset[str]]
     var_owner: dict[str, tuple[str, ...]]
@@ -711,15 +712,13 @@ def _build_model(
                 add(name, "port1", eff(b1) - r * t2 * flo(b2), _P_LAW)
                 add(name, "port2", eff(b2) - r * t1 * flo(b1), _P_LAW)
         # detectors as elements carry no power bond: nothing to add
-    sensed = set()
+    sensed: dict[str, list[str]] = {}
     for s in sensors:
         if s.at in bg.elements and bg.elements[s.at].kind in JUNCTION_KINDS:
-            sensed.add(s.at)
+            sensed.setdefault(s.at, []).append(s.name)
         elif s.at in bg.elements:
-            sensed.update(b.other(s.at) for b in bg.bonds_of(s.at))
-    for i, r in enumerate(relations):
-        if r.role == "balance" and r.owner in sensed:
-            priority[i] = _P_SENSED_BALANCE
+            for b in bg.bonds_of(s.at):
+                sensed.setdefault(b.other(s.at), []).append(s.name)
     signal_sources: dict[str, str] = {}
     for s in sensors:
         target = bg.elements[s.at]
@@ -743,6 +742,9 @@ def _build_model(
         signal_sources[s.name] = "SSe" if s.kind is ElementKind.DE else "SSf"
 
     ids = [r.id for r in relations]
+    index = {r.id: i for i, r in enumerate(relations)}
+    sensed_by = {i: frozenset(index[f"{n}:sensor"] for n in sensed[r.owner])
+                 for i, r in enumerate(relations) if r.role == "balance" and r.owner in sensed}
     dup = [i for i in ids if ids.count(i) > 1]
     if dup:
         raise StructuralError(
@@ -775,6 +777,7 @@ def _build_model(
         rate_state=rate_state,
         priority=priority,
         solvable=solvable,
+        sensed_by=sensed_by,
         bond_vars=bond_vars,
         class_junctions=class_junctions,
         var_owner={k: tuple(v) for k, v in var_owner.items()},
@@ -888,6 +891,8 @@ def _rank(
     def push(ri: int) -> None:
         u = single_unknown(ri)
         prio = m.priority[ri]
+        if ri in m.sensed_by and m.sensed_by[ri] & active_set:
+            prio = _P_SENSED_BALANCE
         if ri in m.rate_state and m.rate_state[ri] == u:
             if not integral:
                 return

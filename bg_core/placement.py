@@ -392,7 +392,7 @@ def place_sensors(
     >>> from bg_core.examples import load_example
     >>> res = place_sensors(load_example("two_tank"), 1)
     >>> res.ranked[0].sensors, res.ranked[0].isolable
-    (('Df:v_2',), ('tank2', 'valve12', 'outlet'))
+    (('Df:v_2',), ('tank2', 'outlet'))
     """
     cands = tuple(candidates) if candidates is not None else sensor_candidates(bg)
     names = [c.name for c in cands]
