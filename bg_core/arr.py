@@ -81,8 +81,9 @@ class ARR:
     sensors, inputs, parameters : tuple of str
         Measured signals, known inputs and parameters in ``expr``.
     faults : tuple of str
-        Structural signature: the fault candidates (parameters, inputs, sensors) of every
-        relation used to derive it.
+        Signature (REFERENCES B.5): the fault candidates (parameters, known inputs,
+        sensors) that appear in the ARR after elimination, including in the dynamics of
+        the observers it uses.
     support : tuple of str
         The relations used (the residual sink and every relation on its causal paths).
     elements : tuple of str
@@ -100,6 +101,12 @@ class ARR:
         Highest order of time derivative of measured signals the ARR needs (nested
         ``D``).  Each order amplifies measurement noise: ARRs of order 3 or more are
         rarely usable on sampled data.
+    structural_faults : tuple of str
+        Structural signature: the fault candidates of every relation used to derive the
+        ARR (what structural analysis, such as the Fault Diagnosis Toolbox's, sees).  It
+        contains ``faults``; it is larger where a parameter cancels out, as the
+        inductances do from an induction motor's torque written in stator flux and
+        current.
     """
 
     name: str
@@ -117,6 +124,7 @@ class ARR:
     unknowns: tuple[str, ...] = ()
     observers: tuple[str, ...] = ()
     derivative_order: int = 0
+    structural_faults: tuple[str, ...] = ()
 
     def text(self) -> str:
         """The relation as text, ``<expr>``; the ARR is ``text = 0``.
@@ -150,6 +158,7 @@ class ARR:
             "name": self.name, "expression": self.text(), "sensors": list(self.sensors),
             "parameters": list(self.parameters), "inputs": list(self.inputs),
             "source": self.source, "relation": self.relation, "faults": list(self.faults),
+            "structural_faults": list(self.structural_faults),
             "causality": self.causality, "initial": list(self.initial),
             "latex": self.latex(), "unknowns": list(self.unknowns),
             "observers": list(self.observers), "derivative_order": self.derivative_order,
@@ -487,12 +496,18 @@ def _make_arr(dbg: DiagnosticBondGraph, m: _Model, ranking: _Ranking, ri: int, n
             initial |= {initial_symbol(st).name for st in ob.states}
             for r in ob.rates:
                 initial |= {s.name for s in r.free_symbols if s.name.endswith("(0)")}
+    present = set(free)
+    for ob in observers:
+        if ob.name in used_obs:
+            for r in ob.rates:
+                present |= {s.name for s in r.free_symbols}
     return ARR(
         name=name, expr=expr, source=rel.owner, relation=rel.id,
         sensors=tuple(s for s in sensor_names if s in free),
         inputs=tuple(u for u in m.known_inputs if u in free),
         parameters=tuple(p for p in m.param_order if p in free),
-        faults=tuple(f for f in order if f in faults),
+        faults=tuple(f for f in order if f in faults and f in present),
+        structural_faults=tuple(f for f in order if f in faults),
         support=tuple(m.relations[rj].id for rj in sorted(support)),
         elements=tuple(elements),
         initial=tuple(sorted(initial)),

@@ -291,6 +291,7 @@ def fault_signature_matrix(
     *,
     faults: Sequence[str] | None = None,
     by: str = "fault",
+    signature: str = "analytical",
 ) -> FaultSignatureMatrix:
     """The fault signature matrix of a set of ARRs.
 
@@ -304,6 +305,11 @@ def fault_signature_matrix(
         relations, then known inputs, then sensors, in model order).
     by : str
         ``"fault"`` (default) or ``"component"``.
+    signature : str
+        ``"analytical"`` (default): a fault marks an ARR when it appears in the ARR after
+        elimination (REFERENCES B.5).  ``"structural"``: when it belongs to a relation
+        used to derive it (the view of structural analysis; equal unless a parameter
+        cancels out).
 
     Returns
     -------
@@ -330,6 +336,9 @@ def fault_signature_matrix(
     """
     if by not in ("fault", "component"):
         raise StructuralError(f"by must be 'fault' or 'component', found {by!r}")
+    if signature not in ("analytical", "structural"):
+        raise StructuralError(
+            f"signature must be 'analytical' or 'structural', found {signature!r}")
     dbg = arrs.dbg
     comps = fault_components(arrs)
     kind_of = {**{p: "parameter" for p in dbg.parameters},
@@ -350,7 +359,7 @@ def fault_signature_matrix(
     cols = arrs.names
     mat = np.zeros((len(rows), len(cols)), dtype=bool)
     for j, a in enumerate(arrs):
-        fs = set(a.faults)
+        fs = set(a.faults if signature == "analytical" else a.structural_faults)
         for i, f in enumerate(rows):
             mat[i, j] = f in fs
     fsm = _make(dbg.name, tuple(rows), tuple(cols), mat, tuple(kind_of[f] for f in rows),

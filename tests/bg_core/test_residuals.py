@@ -1,0 +1,267 @@
+"""Residual evaluation on data: bad data, repairs, batches, thresholds, coherence and
+isolation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bg_core.exceptions import DataError
+from bg_core.fsm import fault_signature_matrix
+from bg_core.residuals import (
+    AdaptiveThresholds,
+    ResidualResult,
+    adaptive_thresholds,
+    coherence,
+    compile_residuals,
+    evaluate_residuals,
+    fixed_thresholds,
+    isolate,
+    isolation_over_time,
+)
+from tests.bg_core.test_arr import arrs_of, evaluator, model, simulate_frame
+
+
+@pytest.fixture(scope="module")
+def motor_data():
+    return simulate_frame("dc_motor")
+
+
+def _frame(df, **changes):
+    out = df.copy()
+    out.attrs = dict(df.attrs)
+    for k, v in changes.items():
+        out[k] = v
+    return out
+
+
+# ----------------------------------------------------------------------------------
+# Bad data: a clear error naming the column and row, or an explicit, reported repair
+# ----------------------------------------------------------------------------------
+
+def _nan(df):
+    w = df["w"].to_numpy().copy()
+    w[17] = np.nan
+    return _frame(df, w=w)
+
+
+def _inf(df):
+    i = df["i_a"].to_numpy().copy()
+    i[3] = np.inf
+    return _frame(df, i_a=i)
+
+
+def _unsorted(df):
+    d = df.copy()
+    d.attrs = df.attrs
+    return d.iloc[[0, 1, 3, 2, *range(4, len(d))]].reset_index(drop=True)
+
+
+def _duplicate(df):
+    d = pd.concat([df.iloc[:5], df.iloc[4:]]).reset_index(drop=True)
+    d.attrs = df.attrs
+    return d
+
+
+def _gap(df):
+    d = df.drop(index=range(100, 140)).reset_index(drop=True)
+    d.attrs = df.attrs
+    return d
+
+
+def _missing(df):
+    d = df.drop(columns=["w"])
+    d.attrs = df.attrs
+    return d
+
+
+def _units(df):
+    d = _frame(df)
+    d.attrs["units"] = {**df.attrs["units"], "w": "rpm"}
+    return d
+
+
+def _text(df):
+    return _frame(df, w=["x"] * len(df))
+
+
+def _no_time(df):
+    d = df.drop(columns=["t"])
+    d.attrs = df.attrs
+    return d
+
+
+def _short(df):
+    d = df.iloc[:5].reset_index(drop=True)
+    d.attrs = df.attrs
+    return d
+
+
+BAD = [
+    (_nan, r"column 'w' is NaN at row 17 \(t = 0\.0085\)"),
+    (_inf, r"column 'i_a' is infinite at row 3"),
+    (_unsorted, r"not sorted: row 3 \(t = 0\.001\) comes after t = 0\.0015"),
+    (_duplicate, r"duplicate time at row 5 \(t = 0\.002\)"),
+    (_gap, r"sampling is not uniform: the step before row 100 \(t = 0\.07\) is 0\.0205 s"),
+    (_missing, r"missing column 'w' \(sensor of model 'dc_motor', unit rad/s\)"),
+    (_units, r"column 'w' is in 'rpm' but the model measures it in 'rad/s'"),
+    (_text, r"column 'w' is not numeric"),
+    (_no_time, r"no time column 't'"),
+    (_short, r"5 samples, but the differentiator needs at least 7"),
+]
+
+
+@pytest.mark.parametrize("spoil, match", BAD, ids=[b[0].__name__ for b in BAD])
+def test_bad_data_errors(motor_data, spoil, match):
+    """Every kind of bad record raises a DataError that names the column and the row."""
+    with pytest.raises(DataError, match=match):
+        evaluate_residuals(evaluator("dc_motor"), spoil(motor_data))
+
+
+@pytest.mark.parametrize("spoil, note", [
+    (_nan, "column 'w': 1 NaN value(s) interpolated over time"),
+    (_unsorted, "record sorted by time"),
+    (_duplicate, "1 duplicate time(s) dropped (first kept)"),
+    (_gap, "resampled to a uniform step of 0.0005 s (1961 -> 2001 samples"),
+])
+def test_repairs_are_reported(motor_data, spoil, note):
+    """With repair=True the record is repaired and every repair is in the notes; the
+    residuals stay close to those of the clean record."""
+    clean = evaluate_residuals(evaluator("dc_motor"), motor_data)
+    res = evaluate_residuals(evaluator("dc_motor"), spoil(motor_data), repair=True)
+    assert any(n.startswith(note) for n in res.notes), res.notes
+    n = min(len(res.t), len(clean.t))
+    assert np.quantile(np.abs(res.values[:n] - clean.values[:n]), 0.5) < 1e-3
+
+
+def test_extra_columns_ignored_and_reported(motor_data):
+    res = evaluate_residuals(evaluator("dc_motor"), _frame(motor_data, junk=1.0))
+    assert "junk" in res.ignored and "p_L_a" in res.ignored
+    with pytest.raises(DataError, match="column 'p_L_a' is not a sensor or input"):
+        evaluate_residuals(evaluator("dc_motor"), motor_data, extra="error")
+
+
+def test_inputs_from_data_or_model(motor_data):
+    """Known inputs come from the record when it has them, from the model otherwise."""
+    res = evaluate_residuals(evaluator("dc_motor"), motor_data)
+    assert res.input_sources == {"U": "model", "TL": "model"}
+    u = np.full(len(motor_data), 24.0)
+    res2 = evaluate_residuals(evaluator("dc_motor"), _frame(motor_data, U=u))
+    assert res2.input_sources["U"] == "data"
+    assert np.allclose(res.values, res2.values)
+    res3 = evaluate_residuals(evaluator("dc_motor"), _frame(motor_data, U=u + 1.0))
+    assert np.allclose(res3["ARR_j_a"] - res["ARR_j_a"], 1.0)
+
+
+def test_mapping_input_and_no_units_note():
+    t = np.linspace(0, 1, 101)
+    res = evaluate_residuals(arrs_of("dc_motor"), {"t": t, "i_a": 0 * t, "w": 0 * t})
+    assert "the record carries no units; units were not checked" in res.notes
+    assert res.to_frame().columns.tolist() == ["t", "ARR_j_a", "ARR_j_m"]
+
+
+def test_batch_evaluation_matches_single_runs(motor_data):
+    """Signals with a leading batch dimension give the same residuals as run by run."""
+    ev = evaluator("dc_motor")
+    t = motor_data["t"].to_numpy()
+    one = {s: motor_data[s].to_numpy() for s in ev.sensors}
+    batch = {s: np.stack([v, 1.1 * v, 0.9 * v]) for s, v in one.items()}
+    out = ev(t, batch)
+    assert out.shape == (2, 3, t.size)
+    for k, f in enumerate((1.0, 1.1, 0.9)):
+        ref = ev(t, {s: f * v for s, v in one.items()})
+        assert np.allclose(out[:, k], ref)
+
+
+def test_observer_and_integral_initial_values():
+    """Integrals start from the record's first sample; the initial storage state is an
+    explicit value (0 when not given, reported)."""
+    from bg_core.arr import derive_arrs
+    from bg_core.elements import Sensor
+    from bg_core.types import ElementKind
+
+    arrs = derive_arrs(model("two_tank"), sensors=[Sensor("q12", ElementKind.DF, "v_12")])
+    t = np.linspace(0.0, 10.0, 201)
+    res = evaluate_residuals(arrs, {"t": t, "q12": 0 * t})
+    assert "initial values assumed 0: q_C1(0)" in res.notes
+    res2 = evaluate_residuals(arrs, {"t": t, "q12": 0 * t}, initial={"q_C1": 1e-4})
+    assert "initial values assumed 0: q_C1(0)" not in res2.notes
+    assert not np.allclose(res.values, res2.values)
+
+
+# ----------------------------------------------------------------------------------
+# Thresholds, coherence, isolation
+# ----------------------------------------------------------------------------------
+
+def test_fixed_thresholds_k_sigma_and_quantile():
+    """REFERENCES B.6.1: k-sigma and a quantile that sets the false-alarm rate."""
+    rng = np.random.default_rng(1)
+    r = rng.normal(0.0, 0.2, size=(200000, 2))
+    th = fixed_thresholds(r, k=3.0, names=["a", "b"])
+    assert np.allclose(th.values, 0.6, rtol=0.02) and th.method == "k-sigma"
+    q = fixed_thresholds(r, false_alarm_rate=0.01, names=["a", "b"])
+    rate = (np.abs(r) > q.values).mean(axis=0)
+    assert np.allclose(rate, 0.01, rtol=0.05) and q.method == "quantile"
+    with pytest.raises(DataError, match=r"false_alarm_rate must be in \(0, 1\)"):
+        fixed_thresholds(r, false_alarm_rate=1.5)
+
+
+def test_adaptive_thresholds_follow_the_tolerances(motor_data):
+    """REFERENCES B.6.2 (Djeziri et al. 2007): a(t) = sum |dr/dtheta| tol |theta|; for the
+    DC motor's ARR1 that is |i| tol_R R + |di/dt| tol_L L + |w| tol_Psi Psi."""
+    arrs = arrs_of("dc_motor")
+    ad = adaptive_thresholds(arrs, motor_data)
+    assert isinstance(ad, AdaptiveThresholds) and ad.values.shape == (len(motor_data), 2)
+    bg = model("dc_motor")
+    i = motor_data["i_a"].to_numpy()
+    w = motor_data["w"].to_numpy()
+    from scipy.signal import savgol_filter
+
+    di = savgol_filter(i, 7, 3, deriv=1, delta=float(motor_data.t[1] - motor_data.t[0]))
+    p = {n: bg.parameters[n] for n in ("Ra", "La", "Psi")}
+    expect = (np.abs(i) * p["Ra"].tolerance * p["Ra"].value
+              + np.abs(di) * p["La"].tolerance * p["La"].value
+              + np.abs(w) * p["Psi"].tolerance * p["Psi"].value)
+    assert np.allclose(ad.values[:, 0], expect, rtol=1e-6, atol=1e-9)
+    double = adaptive_thresholds(arrs, motor_data, tolerances={k: 2 * v.tolerance
+                                                               for k, v in bg.parameters.items()})
+    assert np.allclose(double.values, 2 * ad.values)
+
+
+def test_coherence_and_isolation_of_an_armature_fault():
+    """An armature-resistance fault fires ARR1 only; the candidates are the faults with
+    signature (1, 0): Ra, La and U (REFERENCES G.1: not isolable)."""
+    arrs = arrs_of("dc_motor")
+    nominal = evaluate_residuals(evaluator("dc_motor"), simulate_frame("dc_motor"))
+    th = fixed_thresholds(nominal, k=6.0)
+    faulty = evaluate_residuals(evaluator("dc_motor"),
+                                simulate_frame("dc_motor", {"Ra": 1.52 * 1.3}))
+    coh = coherence(faulty, {n: max(v, 0.06) for n, v in th.to_dict().items()},
+                    persistence=3)
+    assert coh.values[:, 0].any() and not coh.values[:, 1].any()
+    fsm = fault_signature_matrix(arrs)
+    iso = isolate({"ARR_j_a": 1, "ARR_j_m": 0}, fsm)
+    assert iso.status == "ambiguous" and iso.candidates == ("Ra", "La", "U")
+    assert isolate([0, 0], fsm).status == "normal"
+    assert isolate([1, 1], fsm).candidates == ("Psi", "i_a", "w")
+    trace = isolation_over_time(coh, fsm)
+    assert {s[2].status for s in trace.segments} <= {"normal", "ambiguous"}
+    assert coh.first_alarm()["ARR_j_m"] is None
+    with pytest.raises(DataError, match="no threshold for 'ARR_j_m'"):
+        coherence(faulty, {"ARR_j_a": 1.0})
+
+
+def test_persistence_filters_single_spikes():
+    res = ResidualResult("m", np.arange(6.0), ("r",),
+                         np.array([[0.0], [5.0], [0.0], [5.0], [5.0], [5.0]]), None, {}, (), ())
+    assert coherence(res, {"r": 1.0}).values[:, 0].sum() == 4
+    assert coherence(res, {"r": 1.0}, persistence=3).values[:, 0].tolist() == [
+        False, False, False, False, False, True]
+
+
+def test_compile_subset_and_scale(motor_data):
+    ev = compile_residuals(arrs_of("dc_motor"), names=["ARR_j_m"])
+    res = evaluate_residuals(ev, motor_data, scale=True)
+    assert res.names == ("ARR_j_m",) and res.scale.shape == res.values.shape
+    assert np.all(res.scale >= np.abs(res.values) - 1e-12)
