@@ -5,8 +5,9 @@ per 1-junction that no sensor measures yet, or a user list with costs.  For a bu
 ``k`` sensors, every candidate set (exhaustive search while the number of sets is small,
 greedy forward selection beyond) is scored on the structural fault signature matrix that
 its diagnostic bond graph gives: first the number of target components whose every fault
-is detectable, then the number of isolable target components, then the same counts over
-single faults, then the cost.  Only the causal propagation of :mod:`bg_core.dbg` runs per
+is detectable, then the number of isolable target components, then the number of fault
+pairs of different components that some residual tells apart, then the counts of
+detectable and isolable single faults, then the cost.  Only the causal propagation of :mod:`bg_core.dbg` runs per
 set (no symbolic ARR is built), on one relation model shared by all sets.
 
 References
@@ -55,6 +56,9 @@ class SensorSet:
         fault of another component.
     detectable_faults, isolable_faults : int
         Counts over the target components' single faults.
+    separated : int
+        Ordered pairs ``(f, g)`` of a target component's fault ``f`` and a fault ``g`` of
+        another component such that some residual reacts to ``f`` and not to ``g``.
     score : tuple of float
         The lexicographic score (larger is better).
     """
@@ -66,6 +70,7 @@ class SensorSet:
     isolable: tuple[str, ...]
     detectable_faults: int
     isolable_faults: int
+    separated: int
     score: tuple[float, ...]
 
 
@@ -120,7 +125,8 @@ class PlacementResult:
             "rank": i + 1, "sensors": ", ".join(s.sensors), "cost": s.cost,
             "n_arrs": s.n_arrs, "detectable": ", ".join(s.detectable),
             "isolable": ", ".join(s.isolable), "detectable_faults": s.detectable_faults,
-            "isolable_faults": s.isolable_faults} for i, s in enumerate(self.ranked)])
+            "isolable_faults": s.isolable_faults, "separated": s.separated}
+            for i, s in enumerate(self.ranked)])
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON document of ``prognosis sensors --format json``.
@@ -134,9 +140,12 @@ class PlacementResult:
             return {"sensors": list(s.sensors), "cost": s.cost, "n_arrs": s.n_arrs,
                     "detectable": list(s.detectable), "isolable": list(s.isolable),
                     "detectable_faults": s.detectable_faults,
-                    "isolable_faults": s.isolable_faults}
+                    "isolable_faults": s.isolable_faults, "separated": s.separated}
 
         return {"model": self.model, "budget": self.budget, "method": self.method,
+                "score": ["detectable components", "isolable components",
+                          "separated fault pairs", "detectable faults", "isolable faults",
+                          "-cost", "-sensors"],
                 "components": list(self.components), "existing": list(self.existing),
                 "evaluated": self.evaluated, "baseline": one(self.baseline),
                 "ranked": [one(s) for s in self.ranked],
@@ -266,11 +275,16 @@ class _Scorer:
                 det_c.append(c)
                 if len(iso) == len(fs):
                     iso_c.append(c)
+        sep = 0
+        for c in self.components:
+            for f in self.targets[c]:
+                sf = sig.get(f, frozenset())
+                sep += sum(1 for g, sg in sig.items() if comp_of[g] != c and sf - sg)
         cost = float(sum(self.costs.get(s, 1.0) for s in added))
-        score = (float(len(det_c)), float(len(iso_c)), float(n_det), float(n_iso), -cost,
-                 -float(len(added)))
+        score = (float(len(det_c)), float(len(iso_c)), float(sep), float(n_det),
+                 float(n_iso), -cost, -float(len(added)))
         return SensorSet(tuple(added), cost, n_arrs, tuple(det_c), tuple(iso_c), n_det,
-                         n_iso, score)
+                         n_iso, sep, score)
 
 
 def _score_structural(self: _Scorer, added: Sequence[str]) -> SensorSet:
@@ -293,11 +307,13 @@ def _score_structural(self: _Scorer, added: Sequence[str]) -> SensorSet:
             det_c.append(c)
             if len(iso) == len(fs):
                 iso_c.append(c)
+    sep = sum(1 for c in self.components for f in self.targets[c]
+              for g in iso_from.get(f, set()) if g and comp_of[g] != c)
     cost = float(sum(self.costs.get(s, 1.0) for s in added))
-    score = (float(len(det_c)), float(len(iso_c)), float(n_det), float(n_iso), -cost,
-             -float(len(added)))
+    score = (float(len(det_c)), float(len(iso_c)), float(sep), float(n_det), float(n_iso),
+             -cost, -float(len(added)))
     return SensorSet(tuple(added), cost, n_arrs, tuple(det_c), tuple(iso_c), n_det, n_iso,
-                     score)
+                     sep, score)
 
 
 _Scorer._score_structural = _score_structural  # type: ignore[attr-defined]

@@ -346,8 +346,10 @@ def _sensors(args: argparse.Namespace) -> int:
         return 0
     rows = [{"rank": i + 1, "sensors": s.sensors, "cost": s.cost, "n_arrs": s.n_arrs,
              "detectable": s.detectable, "isolable": s.isolable,
-             "isolable_faults": s.isolable_faults} for i, s in enumerate(res.ranked)]
-    cols = ["rank", "sensors", "cost", "n_arrs", "detectable", "isolable", "isolable_faults"]
+             "separated": s.separated, "isolable_faults": s.isolable_faults}
+            for i, s in enumerate(res.ranked)]
+    cols = ["rank", "sensors", "cost", "n_arrs", "detectable", "isolable", "separated",
+            "isolable_faults"]
     if args.format == "csv":
         emit_table(rows, cols, "csv")
         return 0
