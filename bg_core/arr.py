@@ -37,10 +37,9 @@ from bg_core.dbg import (
     DiagnosticBondGraph,
     Int,
     Observer,
-    T,
     _fault_order,
-    _Model,
     _isolating_msos,
+    _Model,
     _msos,
     _rank,
     _Ranking,
@@ -376,7 +375,7 @@ def _relin(expr: sympy.Expr, consts: frozenset[sympy.Symbol],
 
     if not expr.has(D, Int):
         return expr
-    return rec(expr)  # type: ignore[return-value]
+    return rec(expr)
 
 
 def _subst(expr: sympy.Expr, sub: Mapping[sympy.Symbol, sympy.Expr],

@@ -49,7 +49,7 @@ from typing import Any
 import networkx as nx
 import sympy
 
-from bg_core.elements import LAW_SYMBOLS, Element, Sensor, state_name
+from bg_core.elements import LAW_SYMBOLS, Sensor, state_name
 from bg_core.exceptions import ElementError, StructuralError
 from bg_core.graph import Bond, BondGraph
 from bg_core.types import FIELD_KINDS, JUNCTION_KINDS, ElementKind
@@ -95,7 +95,7 @@ class D(sympy.Function):
         if arg.is_number:
             return sympy.Integer(0)
         if isinstance(arg, Int):
-            return arg.args[0]  # type: ignore[no-any-return]
+            return arg.args[0]
         return None
 
     def _latex(self, printer: Any) -> str:
@@ -411,10 +411,10 @@ class DiagnosticBondGraph:
             g.add_node(v, kind=m.var_kind[v])
         for a in self.assignments:
             r = self.relation(a.relation)
-            for s in _relation_sources(m, r, exclude=a.variable):
-                if s not in g:
-                    g.add_node(s, kind="initial")
-                g.add_edge(s, a.variable, relation=r.id, element=r.owner, mode=a.mode)
+            for src in _relation_sources(m, r, exclude=a.variable):
+                if src not in g:
+                    g.add_node(src, kind="initial")
+                g.add_edge(src, a.variable, relation=r.id, element=r.owner, mode=a.mode)
             if a.mode == "integral" or (a.mode == "observer"
                                         and a.expr == sympy.Symbol(a.variable)):
                 x0 = initial_symbol(a.variable).name
@@ -423,8 +423,8 @@ class DiagnosticBondGraph:
         for name, rid in self.residuals.items():
             r = self.relation(rid)
             g.add_node(name, kind="residual", relation=rid, element=r.owner)
-            for s in _relation_sources(m, r, exclude=None):
-                g.add_edge(s, name, relation=rid, element=r.owner, mode="residual")
+            for src in _relation_sources(m, r, exclude=None):
+                g.add_edge(src, name, relation=rid, element=r.owner, mode="residual")
         return g
 
 
@@ -558,13 +558,13 @@ def _build_model(
             f"(inputs: {', '.join(inputs) or 'none'})")
     known_inputs = tuple(u for u in inputs if u not in unknown)
     names_taken = set(params) | set(inputs)
-    for s in sensors:
-        if s.name in names_taken:
+    for sn in sensors:
+        if sn.name in names_taken:
             raise StructuralError(
-                f"sensor {s.name!r}: its name is also a parameter or input of model "
+                f"sensor {sn.name!r}: its name is also a parameter or input of model "
                 f"{bg.name!r}, so the measured signal would be ambiguous; rename the sensor")
-        if s.at not in bg.elements:
-            raise ElementError(f"sensor {s.name!r}: 'at' names unknown element {s.at!r}")
+        if sn.at not in bg.elements:
+            raise ElementError(f"sensor {sn.name!r}: 'at' names unknown element {sn.at!r}")
     bond_vars, var_kind, class_junctions = _bond_variables(bg)
     syms: dict[str, sympy.Symbol] = {}
 
@@ -578,7 +578,7 @@ def _build_model(
     rate_state: dict[int, str] = {}
     storage_elements: dict[str, tuple[str, ...]] = {}
     states: list[str] = []
-    known = {*params, *known_inputs, *(s.name for s in sensors), "t"}
+    known = {*params, *known_inputs, *(sn.name for sn in sensors), "t"}
     fault_names = {*params, *known_inputs}
 
     def eff(b: Bond) -> sympy.Symbol:
@@ -677,21 +677,21 @@ def _build_model(
         elif k in FIELD_KINDS:
             fb = [bg.port_bond(name, port) for port in el.ports]
             m = sympy.Matrix(el.matrix)
-            sts = [sym(x) for x in storage_elements[name]]
+            fst = [sym(x) for x in storage_elements[name]]
             signs = [_flow_sign(b, name) for b in fb]
             if k is ElementKind.IF:
                 fin = sympy.Matrix([signs[j] * flo(b) for j, b in enumerate(fb)])
                 pv = m * fin
                 for j, port in enumerate(el.ports):
-                    add(name, f"storage.{port}", sts[j] - pv[j], _P_LAW)
-                    add(name, f"rate.{port}", eff(fb[j]) - D(sts[j]), _P_LAW,
-                        state=sts[j].name)
+                    add(name, f"storage.{port}", fst[j] - pv[j], _P_LAW)
+                    add(name, f"rate.{port}", eff(fb[j]) - D(fst[j]), _P_LAW,
+                        state=fst[j].name)
             else:
                 qv = m * sympy.Matrix([eff(b) for b in fb])
                 for j, port in enumerate(el.ports):
-                    add(name, f"storage.{port}", sts[j] - qv[j], _P_LAW)
-                    add(name, f"rate.{port}", signs[j] * flo(fb[j]) - D(sts[j]), _P_LAW,
-                        state=sts[j].name)
+                    add(name, f"storage.{port}", fst[j] - qv[j], _P_LAW)
+                    add(name, f"rate.{port}", signs[j] * flo(fb[j]) - D(fst[j]), _P_LAW,
+                        state=fst[j].name)
         elif k in JUNCTION_KINDS:
             if k is ElementKind.ZERO:
                 terms = [_flow_sign(b, name) * flo(b) for b in bonds]
@@ -713,43 +713,43 @@ def _build_model(
                 add(name, "port2", eff(b2) - r * t1 * flo(b1), _P_LAW)
         # detectors as elements carry no power bond: nothing to add
     sensed: dict[str, list[str]] = {}
-    for s in sensors:
-        if s.at in bg.elements and bg.elements[s.at].kind in JUNCTION_KINDS:
-            sensed.setdefault(s.at, []).append(s.name)
-        elif s.at in bg.elements:
-            for b in bg.bonds_of(s.at):
-                sensed.setdefault(b.other(s.at), []).append(s.name)
+    for sn in sensors:
+        if sn.at in bg.elements and bg.elements[sn.at].kind in JUNCTION_KINDS:
+            sensed.setdefault(sn.at, []).append(sn.name)
+        elif sn.at in bg.elements:
+            for bd in bg.bonds_of(sn.at):
+                sensed.setdefault(bd.other(sn.at), []).append(sn.name)
     signal_sources: dict[str, str] = {}
-    for s in sensors:
-        target = bg.elements[s.at]
-        tb = bg.bonds_of(s.at)
+    for sn in sensors:
+        target = bg.elements[sn.at]
+        tb = bg.bonds_of(sn.at)
         if target.kind in JUNCTION_KINDS:
-            want = ElementKind.ZERO if s.kind is ElementKind.DE else ElementKind.ONE
+            want = ElementKind.ZERO if sn.kind is ElementKind.DE else ElementKind.ONE
             if target.kind is not want:
                 raise ElementError(
-                    f"sensor {s.name!r}: a {s.kind.value} goes on a {want.value}-junction, "
-                    f"but {s.at!r} is a {target.kind.value}-junction")
+                    f"sensor {sn.name!r}: a {sn.kind.value} goes on a {want.value}-junction, "
+                    f"but {sn.at!r} is a {target.kind.value}-junction")
         elif target.kind not in (ElementKind.SE, ElementKind.SF, ElementKind.MSE,
                                  ElementKind.MSF, ElementKind.R, ElementKind.C,
                                  ElementKind.I):
             raise ElementError(
-                f"sensor {s.name!r}: 'at' must be a junction or a one-port element, found "
-                f"{target.kind.value} {s.at!r}")
+                f"sensor {sn.name!r}: 'at' must be a junction or a one-port element, found "
+                f"{target.kind.value} {sn.at!r}")
         if not tb:
-            raise ElementError(f"sensor {s.name!r}: element {s.at!r} has no bond to measure")
-        var = eff(tb[0]) if s.kind is ElementKind.DE else flo(tb[0])
-        add(s.name, "sensor", sym(s.name) - var, _P_SENSOR, sensor=s.name, ports=[var])
-        signal_sources[s.name] = "SSe" if s.kind is ElementKind.DE else "SSf"
+            raise ElementError(f"sensor {sn.name!r}: element {sn.at!r} has no bond to measure")
+        var = eff(tb[0]) if sn.kind is ElementKind.DE else flo(tb[0])
+        add(sn.name, "sensor", sym(sn.name) - var, _P_SENSOR, sensor=sn.name, ports=[var])
+        signal_sources[sn.name] = "SSe" if sn.kind is ElementKind.DE else "SSf"
 
     ids = [r.id for r in relations]
     index = {r.id: i for i, r in enumerate(relations)}
     sensed_by = {i: frozenset(index[f"{n}:sensor"] for n in sensed[r.owner])
                  for i, r in enumerate(relations) if r.role == "balance" and r.owner in sensed}
-    dup = [i for i in ids if ids.count(i) > 1]
-    if dup:
+    dup_ids = [i for i in ids if ids.count(i) > 1]
+    if dup_ids:
         raise StructuralError(
-            f"model {bg.name!r}: two relations are both named {dup[0]!r} (a sensor shares "
-            "its name with an element); rename the sensor")
+            f"model {bg.name!r}: two relations are both named {dup_ids[0]!r} (a sensor "
+            "shares its name with an element); rename the sensor")
     var_order: list[str] = []
     for b in bg.bonds:
         for v in bond_vars[b.name]:
@@ -1523,15 +1523,15 @@ def _msos(m: _Model, max_sets: int) -> list[frozenset[int]]:
 def _select_sensors(bg: BondGraph, sensors: Sequence[str | Sensor] | None) -> tuple[Sensor, ...]:
     if sensors is None:
         return tuple(s for s in bg.sensors.values() if s.diagnostic)
-    out = []
-    for s in sensors:
-        if isinstance(s, Sensor):
-            out.append(s)
-        elif s in bg.sensors:
-            out.append(bg.sensors[s])
+    out: list[Sensor] = []
+    for item in sensors:
+        if isinstance(item, Sensor):
+            out.append(item)
+        elif item in bg.sensors:
+            out.append(bg.sensors[item])
         else:
             raise ElementError(
-                f"model {bg.name!r}: no sensor {s!r} (sensors: "
+                f"model {bg.name!r}: no sensor {item!r} (sensors: "
                 f"{', '.join(bg.sensors) or 'none'})")
     names = [s.name for s in out]
     dup = [n for n in names if names.count(n) > 1]
@@ -1588,22 +1588,21 @@ def _bicausal(bg: BondGraph, m: _Model, ranking: _Ranking) -> tuple[str, ...]:
         owner_of[a.variable] = m.relations[m.index[a.relation]].owner
     sensor_at = {s.name: s.at for s in m.sensors}
     out = []
+    def imposer(var: str, ends: tuple[str, str]) -> int | None:
+        owner = owner_of.get(var)
+        if owner is None:
+            return None
+        owner = sensor_at.get(owner, owner)
+        if owner in ends:
+            return ends.index(owner)
+        # a junction variable computed elsewhere: the junction end passes it on
+        shared = [i for i, x in enumerate(ends) if x in m.class_junctions.get(var, ())]
+        return shared[0] if len(shared) == 1 else None
+
     for b in bg.bonds:
         ends = (b.tail.element, b.head.element)
-
-        def imposer(var: str) -> int | None:
-            owner = owner_of.get(var)
-            if owner is None:
-                return None
-            owner = sensor_at.get(owner, owner)
-            if owner in ends:
-                return ends.index(owner)
-            # a junction variable computed elsewhere: the junction end passes it on
-            shared = [i for i, x in enumerate(ends) if x in m.class_junctions.get(var, ())]
-            return shared[0] if len(shared) == 1 else None
-
         ev, fv = m.bond_vars[b.name]
-        se, sf = imposer(ev), imposer(fv)
+        se, sf = imposer(ev, ends), imposer(fv, ends)
         if se is not None and se == sf:
             out.append(b.name)
     return tuple(out)

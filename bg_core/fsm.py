@@ -243,7 +243,7 @@ def _make(model: str, faults: tuple[str, ...], residuals: tuple[str, ...], mat: 
           kinds: tuple[str, ...], comps: tuple[str, ...], level: str,
           members: Mapping[str, tuple[str, ...]]) -> FaultSignatureMatrix:
     mat = mat.astype(bool).reshape(len(faults), len(residuals))
-    mb = mat.any(axis=1)
+    mb: np.ndarray = np.asarray(mat.any(axis=1), dtype=bool)
     ib = np.zeros(len(faults), dtype=bool)
     for i in range(len(faults)):
         if mb[i]:
@@ -277,9 +277,8 @@ def fault_components(arrs: ARRSet) -> dict[str, str]:
         tag = bg.parameters[p].component
         out[p] = tag if tag else p
     for u in dbg.known_inputs:
-        tags = {bg.parameters[s.name].component for s in bg.inputs[u].expr.free_symbols
-                if s.name in bg.parameters}
-        tags.discard(None)
+        tags = {c for s in bg.inputs[u].expr.free_symbols if s.name in bg.parameters
+                for c in (bg.parameters[s.name].component,) if c}
         out[u] = tags.pop() if len(tags) == 1 else f"input:{u}"
     for s in dbg.sensors:
         out[s.name] = f"sensor:{s.name}"

@@ -7,8 +7,10 @@ greedy forward selection beyond) is scored on the structural fault signature mat
 its diagnostic bond graph gives: first the number of target components whose every fault
 is detectable, then the number of isolable target components, then the number of fault
 pairs of different components that some residual tells apart, then the counts of
-detectable and isolable single faults, then the cost.  Only the causal propagation of :mod:`bg_core.dbg` runs per
-set (no symbolic ARR is built), on one relation model shared by all sets.
+detectable and isolable single faults, then the cost.  Only the causal propagation of
+:mod:`bg_core.dbg` runs per set (no symbolic ARR is built), on one relation model shared
+by all sets, so the signatures are the structural ones (``signature="structural"`` of
+:func:`~bg_core.fsm.fault_signature_matrix`).
 
 References
 ----------
@@ -286,37 +288,33 @@ class _Scorer:
         return SensorSet(tuple(added), cost, n_arrs, tuple(det_c), tuple(iso_c), n_det,
                          n_iso, sep, score)
 
-
-def _score_structural(self: _Scorer, added: Sequence[str]) -> SensorSet:
-    n_arrs, iso_from = self.structural(added)
-    comp_of = {f: (_component_of(self.bg, f) if f in self.bg.parameters else f)
-               for f in iso_from}
-    det_c, iso_c = [], []
-    n_det = n_iso = 0
-    for c in self.components:
-        fs = self.targets[c]
-        det = [f for f in fs if "" in iso_from.get(f, set())]
-        n_det += len(det)
-        others = [g for g in iso_from if g != ""]
-        for f in det:
-            if all(g in iso_from[f] for g in others if g != f):
-                n_iso += 1
-        outside = [g for g in others if comp_of[g] != c]
-        iso = [f for f in det if all(g in iso_from[f] for g in outside)]
-        if fs and len(det) == len(fs):
-            det_c.append(c)
-            if len(iso) == len(fs):
-                iso_c.append(c)
-    sep = sum(1 for c in self.components for f in self.targets[c]
-              for g in iso_from.get(f, set()) if g and comp_of[g] != c)
-    cost = float(sum(self.costs.get(s, 1.0) for s in added))
-    score = (float(len(det_c)), float(len(iso_c)), float(sep), float(n_det), float(n_iso),
-             -cost, -float(len(added)))
-    return SensorSet(tuple(added), cost, n_arrs, tuple(det_c), tuple(iso_c), n_det, n_iso,
-                     sep, score)
-
-
-_Scorer._score_structural = _score_structural  # type: ignore[attr-defined]
+    def _score_structural(self, added: Sequence[str]) -> SensorSet:
+        n_arrs, iso_from = self.structural(added)
+        comp_of = {f: (_component_of(self.bg, f) if f in self.bg.parameters else f)
+                   for f in iso_from}
+        det_c, iso_c = [], []
+        n_det = n_iso = 0
+        for c in self.components:
+            fs = self.targets[c]
+            det = [f for f in fs if "" in iso_from.get(f, set())]
+            n_det += len(det)
+            others = [g for g in iso_from if g != ""]
+            for f in det:
+                if all(g in iso_from[f] for g in others if g != f):
+                    n_iso += 1
+            outside = [g for g in others if comp_of[g] != c]
+            iso = [f for f in det if all(g in iso_from[f] for g in outside)]
+            if fs and len(det) == len(fs):
+                det_c.append(c)
+                if len(iso) == len(fs):
+                    iso_c.append(c)
+        sep = sum(1 for c in self.components for f in self.targets[c]
+                  for g in iso_from.get(f, set()) if g and comp_of[g] != c)
+        cost = float(sum(self.costs.get(s, 1.0) for s in added))
+        score = (float(len(det_c)), float(len(iso_c)), float(sep), float(n_det), float(n_iso),
+                 -cost, -float(len(added)))
+        return SensorSet(tuple(added), cost, n_arrs, tuple(det_c), tuple(iso_c), n_det, n_iso,
+                         sep, score)
 
 
 def structural_signatures(bg: BondGraph, *, sensors: Sequence[str | Sensor] | None = None,

@@ -421,8 +421,11 @@ def compile_residuals(arrs: ARRSet, *, names: Sequence[str] | None = None
                             "on each other in a cycle and cannot be evaluated")
     funcs = tuple(_lambdify(args, e) for e in lifted)
     pvals = {p: float(bg.parameters[p].value) for p in params}
-    units = {s.name: s.unit for s in dbg.sensors if s.unit}
-    units.update({u: bg.inputs[u].unit for u in dbg.known_inputs if bg.inputs[u].unit})
+    units: dict[str, str] = {s.name: s.unit for s in dbg.sensors if s.unit}
+    for u in dbg.known_inputs:
+        unit = bg.inputs[u].unit
+        if unit:
+            units[u] = unit
     input_exprs = {u: bg.inputs[u].expr for u in dbg.known_inputs}
     psyms = [sympy.Symbol(p) for p in params]
     input_funcs = {u: sympy.lambdify([T, *psyms], input_exprs[u], modules="numpy",

@@ -262,4 +262,4 @@ def isolability_from_fsm(fsm: Any, faults: Sequence[str]) -> np.ndarray:
     """
     idx = [fsm.faults.index(f) for f in faults]
     full = fsm.isolability_matrix()
-    return full[np.ix_(idx, idx)]
+    return np.asarray(full[np.ix_(idx, idx)])

@@ -173,9 +173,9 @@ def _fsm(args: argparse.Namespace) -> int:
     if args.format == "csv":
         emit_table(rows, cols, "csv")
         return 0
-    say(f"model {fsm.model!r}: {len(fsm.faults)} {'faults' if fsm.level == 'fault' else 'components'}"
-        f", {len(fsm.residuals)} residuals; detectable {len(fsm.detectable())}, isolable "
-        f"{len(fsm.isolable())}")
+    what = "faults" if fsm.level == "fault" else "components"
+    say(f"model {fsm.model!r}: {len(fsm.faults)} {what}, {len(fsm.residuals)} residuals; "
+        f"detectable {len(fsm.detectable())}, isolable {len(fsm.isolable())}")
     emit_table(rows, cols, "table")
     if plot:
         say(f"figure written to {plot}")

@@ -17,7 +17,6 @@ from bg_core.arr import ARR, D, Int, arr_latex, derive_arrs, extended_arrs, line
 from bg_core.causality import assign_causality
 from bg_core.dbg import (
     causal_paths,
-    diagnostic_bond_graph,
     minimal_overdetermined_sets,
     overdetermined_part,
     structural_redundancy,
@@ -41,23 +40,23 @@ SIM = {
 UNKNOWN = {"three_tank": ("q0",)}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def model(name: str):
     return load_model(MODEL_DIR / f"{name}.toml")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def arrs_of(name: str):
     return derive_arrs(model(name))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def numeric(name: str):
     bg = model(name)
     return compile_numeric(derive_state_equations(bg, assign_causality(bg)))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def evaluator(name: str):
     return compile_residuals(arrs_of(name))
 

@@ -91,7 +91,7 @@ THREE_TANK_FAULTS = {"fV1": "Rv1", "fV2": "Rv2", "fV3": "Rv3",
                      "fT1": "CT1", "fT2": "CT2", "fT3": "CT3"}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _toolbox_three_tank():
     from faultdiagnosistoolbox.models import _three_tank_model
 
@@ -121,7 +121,7 @@ def test_three_tank_isolability_equals_the_toolbox(ours, theirs):
 # The toolbox's structural analyses on the exported equations of every shipped model
 # ----------------------------------------------------------------------------------
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _export(name):
     dbg = derive_arrs(model(name), unknown_inputs=UNKNOWN.get(name, ())).dbg
     ex = to_fdt(dbg)
