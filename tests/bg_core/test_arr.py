@@ -284,3 +284,29 @@ def test_traction_residuals_vanish_on_fault_free_data(factors):
     df = simulate_frame("emu_traction", params)
     res = evaluate_residuals(evaluator("emu_traction"), df, params=params, scale=True)
     assert np.all(relative(res) < 1e-3), dict(zip(res.names, relative(res), strict=True))
+
+
+def test_dissertation_residuals_vanish_after_the_start_up_transient():
+    """The source dissertation's model (DISSERTATION.md) is stiff: with 200 stator turns
+    against a core resistance below 0.5 ohm, its electrical start-up transient lasts tens
+    of microseconds.  After it (t >= 1 s), with the integrators and observers started from
+    the simulated states (``initial=``), the ARRs vanish: to round-off for those with one
+    derivative, within the differentiator's error for the second-order one.  The bogie
+    ARR needs a fourth derivative of measured signals (``derivative_order`` 4) and is not
+    evaluable on sampled data; it is left out."""
+    if "dissertation_emu" not in MODELS:
+        pytest.skip("data/models/dissertation_emu.toml is not there yet")
+    res = simulate(numeric("dissertation_emu"), 2.0, n_points=2001, rtol=1e-10, atol=1e-14,
+                   method="Radau")
+    df = res.to_frame()
+    w = df[df.t >= 1.0].reset_index(drop=True)
+    w.attrs = df.attrs
+    arrs = arrs_of("dissertation_emu")
+    keep = [a for a in arrs if a.derivative_order <= 2]
+    assert [a.name for a in arrs if a not in keep] == ["ARR_BOGIE11.C3"]
+    ev = compile_residuals(arrs, names=[a.name for a in keep])
+    r = evaluate_residuals(ev, w, initial={s: float(w[s].iloc[0]) for s in res.states},
+                           scale=True)
+    rel = np.abs(r.values).max(axis=0) / r.scale.max(axis=0)
+    for a, x in zip(keep, rel, strict=True):
+        assert x < (1e-6 if a.derivative_order <= 1 else 1e-2), (a.name, x)
