@@ -71,7 +71,7 @@ __all__ = [
     "METHODS",
     "compile_batch",
     "simulate_batch",
-    "simulate_batch_cli",
+    "run_batch_file",
     "stiffness_estimate",
 ]
 
@@ -1070,84 +1070,66 @@ def _write_parquet(df: Any, out: Path) -> None:
             tmp.unlink()
 
 
-def simulate_batch_cli(args: Any, eqs: StateEquations, t_end: float, out_path: Path | None
-                       ) -> int:
-    """``prognosis simulate MODEL --batch PARAMS.csv --out FILE.parquet``.
+def run_batch_file(eqs: StateEquations, batch: str, t_end: float, out_path: Path | None,
+                   *, points: int = 501, rtol: float = 1e-6, atol: float = 1e-9,
+                   method: str = "auto") -> dict[str, Any]:
+    """Simulate every parameter set of a CSV file and write the results (``--batch``).
 
     Reads the parameter table (one set per row, columns named by parameter, optional
     ``scenario`` or ``id`` column), runs :func:`simulate_batch` and writes one Parquet
     file in long form (``scenario, t, states..., outputs..., status, message``),
-    atomically.  This is command-line glue: it prints its summary.
+    atomically.  Printing is left to the caller.
 
     Parameters
     ----------
-    args : argparse.Namespace
-        Parsed options: ``batch``, ``points``, ``rtol``, ``atol``, ``method``, ``format``.
     eqs : StateEquations
         The model's equations.
+    batch : str
+        Path of the parameter CSV.
     t_end : float
         End time, s.
     out_path : pathlib.Path or None
         Results file (``.parquet``, or ``.csv``); none: summary only.
+    points : int
+        Number of output samples.
+    rtol, atol : float
+        Tolerances.
+    method : str
+        ``auto``, ``dopri5``, ``rodas4`` (or the solve_ivp names RK45, DOP853, Radau,
+        BDF, LSODA, mapped onto them).
 
     Returns
     -------
-    int
-        0 when every scenario succeeded.
+    dict
+        The JSON-able summary: counts, failed scenarios with reasons, method, backend,
+        timings, cache hit, output path.
 
     Raises
     ------
     DataError
         If the CSV is missing, empty, names an unknown parameter column or holds a
         value that is not a finite number, or the method is unknown.
-    SimulationError
-        If some scenarios failed (after writing the results, which record why).
     """
-    import json
-
-    def say(text: str) -> None:  # CLI glue: the only printing in bg_core
-        print(text)
-
-    meth = _CLI_METHOD.get(str(getattr(args, "method", "auto")).lower())
+    meth = _CLI_METHOD.get(str(method).lower())
     if meth is None:
-        raise DataError(f"--method {args.method}: expected one of auto, dopri5, rodas4 "
+        raise DataError(f"--method {method}: expected one of auto, dopri5, rodas4 "
                         "(or RK45, DOP853, Radau, BDF, LSODA)")
-    table = _read_batch_csv(args.batch, eqs)
-    points = int(getattr(args, "points", 501))
-    t_eval = np.linspace(0.0, t_end, points)
+    table = _read_batch_csv(batch, eqs)
+    t_eval = np.linspace(0.0, t_end, int(points))
     kernel = compile_batch(eqs, method=meth)
-    res = simulate_batch(kernel, table, t_end, t_eval=t_eval, rtol=float(args.rtol),
-                         atol=float(args.atol))
+    res = simulate_batch(kernel, table, t_end, t_eval=t_eval, rtol=float(rtol),
+                         atol=float(atol))
     if out_path is not None:
         _write_parquet(res.to_frame(), Path(out_path))
     n = len(res)
     failed = [k for k in range(n) if res.status[k] < 0]
-    rate = n / res.wall_seconds if res.wall_seconds > 0 else math.inf
-    summary = {
+    return {
         "model": res.name, "scenarios": n, "succeeded": n - len(failed),
         "failed": [{"scenario": res.scenarios[k], "status": int(res.status[k]),
                     "message": res.message[k]} for k in failed],
         "method": res.method, "backend": res.backend, "samples": int(res.t.size),
         "t_end": float(t_end), "wall_seconds": res.wall_seconds,
+        "rate": n / res.wall_seconds if res.wall_seconds > 0 else math.inf,
         "compile_seconds": kernel.compile_seconds, "cache_hit": kernel.cache_hit,
         "out": str(out_path) if out_path is not None else None,
     }
-    if getattr(args, "format", "table") == "json":
-        say(json.dumps(summary, indent=2, default=str))
-    else:
-        say(f"model {res.name!r}: {n} scenarios, {n - len(failed)} succeeded, "
-            f"{len(failed)} failed; {res.method} ({res.backend}), {res.wall_seconds * 1e3:.1f} ms "
-            f"({rate:.0f} scenarios/s), kernel {'from cache' if kernel.cache_hit else 'compiled'}"
-            f" in {kernel.compile_seconds:.2f} s")
-        for k in failed[:20]:
-            say(f"  scenario {res.scenarios[k]!r}: {res.message[k]} (status {res.status[k]})")
-        if len(failed) > 20:
-            say(f"  ... and {len(failed) - 20} more (see the status column)")
-        if out_path is not None:
-            say(f"results written to {out_path}")
-    if failed:
-        k = failed[0]
-        raise SimulationError(
-            f"--batch {args.batch}: {len(failed)} of {n} scenarios failed (first: scenario "
-            f"{res.scenarios[k]!r}: {res.message[k]})", int(res.status[k]))
-    return 0

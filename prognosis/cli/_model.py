@@ -209,12 +209,30 @@ def _write_frame(df: Any, out: Path) -> None:
 
 
 def _simulate_batch(args: argparse.Namespace, eqs: Any, t_end: float, out: Path | None) -> int:
-    try:
-        from bg_core.batch import simulate_batch_cli
-    except ImportError:
-        raise DataError("--batch: the compiled batch engine is not available in this "
-                        "installation") from None
-    return int(simulate_batch_cli(args, eqs, t_end, out))
+    from bg_core.batch import run_batch_file
+
+    s = run_batch_file(eqs, args.batch, t_end, out, points=args.points, rtol=args.rtol,
+                       atol=args.atol, method=args.method)
+    failed = s["failed"]
+    if args.format == "json":
+        emit(s)
+    else:
+        say(f"model {s['model']!r}: {s['scenarios']} scenarios, {s['succeeded']} succeeded, "
+            f"{len(failed)} failed; {s['method']} ({s['backend']}), "
+            f"{s['wall_seconds'] * 1e3:.1f} ms ({s['rate']:.0f} scenarios/s), kernel "
+            f"{'from cache' if s['cache_hit'] else 'compiled'} in {s['compile_seconds']:.2f} s")
+        for f in failed[:20]:
+            say(f"  scenario {f['scenario']!r}: {f['message']} (status {f['status']})")
+        if len(failed) > 20:
+            say(f"  ... and {len(failed) - 20} more (see the status column)")
+        if out is not None:
+            say(f"results written to {out}")
+    if failed:
+        f = failed[0]
+        raise SimulationError(
+            f"--batch {args.batch}: {len(failed)} of {s['scenarios']} scenarios failed "
+            f"(first: scenario {f['scenario']!r}: {f['message']})", f["status"])
+    return 0
 
 
 def _draw(args: argparse.Namespace) -> int:
