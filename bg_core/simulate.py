@@ -130,24 +130,32 @@ def compile_numeric(eqs: StateEquations) -> NumericModel:
             f"{', '.join(lp.elements)} is not solved symbolically, so it cannot be simulated"
         )
     t0 = time.perf_counter()
-    xs = list(eqs.states)
-    ps = list(eqs.params)
-    us = list(eqs.inputs)
-    rhs_list = list(eqs.rhs)
-    args = (T, xs, ps, us)
+    # Differentiate and generate code on real stand-ins of every symbol: on plain sympy
+    # symbols d|x|/dx is re(x)*Derivative(re(x), x)/|x|, which numpy cannot print.
+    real = {s: sympy.Symbol(s.name, real=True)
+            for s in (T, *eqs.states, *eqs.params, *eqs.inputs)}
+    t_r = real[T]
+    xs = [real[x] for x in eqs.states]
+    ps = [real[p] for p in eqs.params]
+    us = [real[u] for u in eqs.inputs]
+    rhs_list = [e.xreplace(real) for e in eqs.rhs]
+    args = (t_r, xs, ps, us)
     rhs = sympy.lambdify(args, rhs_list, modules="numpy", cse=True, docstring_limit=0)
     index = {x: i for i, x in enumerate(xs)}
     rows, cols, entries = [], [], []
     for i, expr in enumerate(rhs_list):
         for s in sorted(expr.free_symbols & set(xs), key=lambda s: index[s]):
-            d = sympy.diff(expr, s)
+            # sign/step laws: their derivative is zero except at the switch itself
+            d = sympy.diff(expr, s).replace(sympy.DiracDelta, lambda *a: sympy.Integer(0))
             if d != 0:
                 rows.append(i)
                 cols.append(index[s])
                 entries.append(d)
     jac = sympy.lambdify(args, entries, modules="numpy", cse=True, docstring_limit=0)
-    out = sympy.lambdify(args, list(eqs.out), modules="numpy", cse=True, docstring_limit=0)
-    inputs = sympy.lambdify((T, ps), list(eqs.input_exprs), modules="numpy", docstring_limit=0)
+    out = sympy.lambdify(args, [e.xreplace(real) for e in eqs.out], modules="numpy", cse=True,
+                         docstring_limit=0)
+    inputs = sympy.lambdify((t_r, ps), [e.xreplace(real) for e in eqs.input_exprs],
+                            modules="numpy", docstring_limit=0)
     return NumericModel(eqs, rhs, jac, np.asarray(rows, dtype=np.intp),
                         np.asarray(cols, dtype=np.intp), out, inputs,
                         time.perf_counter() - t0)

@@ -133,3 +133,24 @@ def test_compiled_functions_are_reused_and_parameters_override():
     r1 = simulate(nm, 2.0, params={"R": 1.0}, rtol=1e-9, atol=1e-12)
     t = r1.t
     np.testing.assert_allclose(r1["v"], 3.0 * (1 - np.exp(-t / 0.5)), atol=1e-6)
+
+
+def test_laws_with_abs_and_sign_of_a_state_compile():
+    """Quadratic drag e = c f |f| and a sign law: the Jacobian must be generated without
+    re()/Derivative artefacts, and the stiff solver (which uses it) must run."""
+    text = textwrap.dedent("""
+        bonds = ["F -> j", "j -> M", "j -> D", "j -> K"]
+        [parameters]
+        c = 0.5
+        [elements]
+        F = { type = "Se", effort = 1 }
+        j = { type = "1" }
+        M = { type = "I", i = 1 }
+        D = { type = "R", law = "e = c*f*abs(f)" }
+        K = { type = "R", law = "e = 0.01*sign(f)" }
+    """)
+    eqs = _eqs(loads_model(text))
+    res = simulate(eqs, 20.0, method="Radau", rtol=1e-9, atol=1e-12)
+    assert res.success, res.message
+    # terminal velocity: 1 = c v^2 + 0.01
+    assert res["p_M"][-1] == pytest.approx(math.sqrt(0.99 / 0.5), rel=1e-4)
