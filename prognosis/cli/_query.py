@@ -1,0 +1,218 @@
+"""Queries on a Bayesian network: ``prognosis query`` and ``prognosis paths``.
+
+Both work on any BIF or XMLBIF network, not only the ones ``prognosis learn`` writes:
+a foreign file without layer properties gets its layers from the graph (roots are
+components, leaves residuals).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any
+
+from bg_core.exceptions import DataError
+from prognosis.cli._common import add_format, emit, emit_table, say
+
+__all__ = ["register", "parse_evidence", "parse_soft_evidence"]
+
+_ENGINES = ("pyagrum", "pyagrum-ss", "pgmpy")
+
+
+def register(sub: Any) -> None:
+    """Register ``query`` and ``paths``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subcommand collection.
+    """
+    p = sub.add_parser("query", help="fault probabilities given alarms (one pattern, or a "
+                                     "CSV alarm log with --log)")
+    _network_args(p)
+    p.add_argument("--target", action="append", default=[], metavar="NODE",
+                   help="node whose posterior to report (repeatable; default: components)")
+    p.add_argument("--explanation", choices=("mpe", "map", "none"), default="mpe",
+                   help="most probable explanation: joint (mpe, default), marginal MAP over "
+                        "the components (map) or none")
+    p.add_argument("--log", metavar="ALARMS.csv", default=None,
+                   help="alarm log: columns time, train and one per residual; one row of "
+                        "posteriors per log row (repeated patterns computed once)")
+    p.add_argument("--out", metavar="FILE.csv|parquet", default=None,
+                   help="with --log: write the posterior table here instead of stdout")
+    add_format(p)
+    p.set_defaults(func=_query)
+
+    p = sub.add_parser("paths", help="rank the fault-propagation paths that explain alarms")
+    _network_args(p)
+    p.add_argument("--top", type=int, default=10, help="number of paths (default 10)")
+    add_format(p)
+    p.set_defaults(func=_paths)
+
+
+def _network_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("network", help="network file (.bif or .xmlbif)")
+    p.add_argument("--evidence", "-e", action="append", default=[], metavar="NODE=STATE",
+                   help="hard evidence, e.g. ARR_gear.K_m=1 (repeatable)")
+    p.add_argument("--soft", action="append", default=[], metavar="NODE=L0,L1,...",
+                   help="soft (likelihood) evidence: one likelihood per state, in state order")
+    p.add_argument("--engine", choices=_ENGINES, default="pyagrum",
+                   help="inference engine (default pyagrum LazyPropagation; pgmpy is the "
+                        "slow reference)")
+
+
+def parse_evidence(items: list[str]) -> dict[str, str]:
+    """Parse ``NODE=STATE`` strings.
+
+    Parameters
+    ----------
+    items : list of str
+        The ``--evidence`` values.
+
+    Returns
+    -------
+    dict
+        Node to state.
+
+    Raises
+    ------
+    DataError
+        If an item is not ``NODE=STATE`` or a node is given twice.
+
+    Examples
+    --------
+    >>> parse_evidence(["R1=1", "R2 = 0"])
+    {'R1': '1', 'R2': '0'}
+    """
+    out: dict[str, str] = {}
+    for item in items:
+        node, sep, state = item.partition("=")
+        node, state = node.strip(), state.strip()
+        if not sep or not node or not state:
+            raise DataError(f"--evidence {item!r}: expected NODE=STATE, e.g. R1=1")
+        if node in out:
+            raise DataError(f"--evidence {item!r}: node {node!r} is given twice")
+        out[node] = state
+    return out
+
+
+def parse_soft_evidence(items: list[str]) -> dict[str, tuple[float, ...]]:
+    """Parse ``NODE=L0,L1,...`` likelihood strings.
+
+    Parameters
+    ----------
+    items : list of str
+        The ``--soft`` values.
+
+    Returns
+    -------
+    dict
+        Node to likelihoods in state order.
+
+    Raises
+    ------
+    DataError
+        If an item is malformed or a likelihood is not a finite number >= 0.
+
+    Examples
+    --------
+    >>> parse_soft_evidence(["R1=0.2,0.8"])
+    {'R1': (0.2, 0.8)}
+    """
+    out: dict[str, tuple[float, ...]] = {}
+    for item in items:
+        node, sep, values = item.partition("=")
+        node = node.strip()
+        if not sep or not node or not values.strip():
+            raise DataError(f"--soft {item!r}: expected NODE=L0,L1,... (one likelihood per "
+                            "state)")
+        try:
+            lik = tuple(float(v) for v in values.split(","))
+        except ValueError:
+            raise DataError(f"--soft {item!r}: likelihoods must be numbers") from None
+        if any(not math.isfinite(x) or x < 0 for x in lik):
+            raise DataError(f"--soft {item!r}: likelihoods must be finite numbers >= 0")
+        if node in out:
+            raise DataError(f"--soft {item!r}: node {node!r} is given twice")
+        out[node] = lik
+    return out
+
+
+def _load(path: str) -> Any:
+    from prognosis.network import load_network
+
+    p = Path(path)
+    if not p.is_file():
+        raise DataError(f"{path}: no such network file; expected a .bif or .xmlbif file")
+    return load_network(p, infer_layers=True)
+
+
+def _query(args: argparse.Namespace) -> int:
+    from prognosis.inference import diagnose, diagnose_batch
+
+    net = _load(args.network)
+    evidence = parse_evidence(args.evidence)
+    soft = parse_soft_evidence(args.soft)
+    targets = args.target or None
+    if args.log is not None:
+        if evidence or soft:
+            raise DataError("--log: give either an alarm log or --evidence/--soft, not both")
+        if not Path(args.log).is_file():
+            raise DataError(f"--log {args.log}: no such file; expected a CSV alarm log")
+        table = diagnose_batch(net, args.log, engine=args.engine, targets=targets)
+        if args.out is not None:
+            _write_table(table, Path(args.out))
+            say(f"{len(table)} rows of posteriors written to {args.out}")
+            return 0
+        if args.format == "json":
+            emit(table.to_dict(orient="records"))
+        else:
+            emit_table(table.to_dict(orient="records"), list(table.columns), args.format)
+        return 0
+    if args.out is not None:
+        raise DataError("--out is for --log only; a single query prints to stdout")
+    diag = diagnose(net, evidence, engine=args.engine, soft_evidence=soft or None,
+                    targets=targets, explanation=args.explanation)
+    if args.format == "json":
+        emit(diag.to_dict())
+        return 0
+    rows = [{"node": n, "state": s, "probability": float(p),
+             "map": diag.map.get(n, "")}
+            for n, s, p in zip(diag.posterior["node"], diag.posterior["state"],
+                               diag.posterior["probability"], strict=True)]
+    emit_table(rows, ["node", "state", "probability", "map"], args.format)
+    return 0
+
+
+def _paths(args: argparse.Namespace) -> int:
+    from prognosis.inference import propagation_paths
+
+    if args.top < 1:
+        raise DataError(f"--top {args.top}: expected a positive number of paths")
+    net = _load(args.network)
+    table = propagation_paths(net, parse_evidence(args.evidence), top=args.top,
+                              engine=args.engine,
+                              soft_evidence=parse_soft_evidence(args.soft) or None)
+    records = table.to_dict(orient="records")
+    if args.format == "json":
+        emit({"evidence": parse_evidence(args.evidence), "paths": records})
+    else:
+        emit_table(records, list(table.columns), args.format)
+    return 0
+
+
+def _write_table(table: Any, out: Path) -> None:
+    suffix = out.suffix.lower()
+    if suffix not in (".csv", ".parquet"):
+        raise DataError(f"--out {out}: expected a file ending in .csv or .parquet")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise DataError(f"--out {out}: cannot create its folder ({err.strerror})") from None
+    tmp = out.with_name(f".{out.name}.tmp")
+    if suffix == ".csv":
+        table.to_csv(tmp, index=False)
+    else:
+        table.to_parquet(tmp, index=False)
+    tmp.replace(out)
