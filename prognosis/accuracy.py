@@ -1,0 +1,997 @@
+"""Accuracy of a prognosis network on a held-out campaign.
+
+:func:`evaluate_accuracy` replays the alarm vector of every scenario of a campaign
+results frame through the network (:func:`prognosis.inference.diagnose_batch`, each
+distinct alarm pattern computed once) and scores the component posteriors against the
+scenario labels:
+
+- a confusion matrix per component (predicted faulty iff ``P(faulty | alarms) >=
+  threshold``), with precision and recall;
+- top-1 and top-2 isolation accuracy over the single-fault scenarios, among the detected
+  ones (at least one alarm) and among all of them (an undetected scenario scores 0);
+- false-alarm and missed-detection rates;
+- the Brier score over all (scenario, component) pairs and a reliability table;
+- two references on the same alarms: *FSM-only* isolation (the components whose binary
+  signature equals the alarm vector) and the *best achievable* given the isolability
+  classes of the component-level signature matrix.
+
+Ranking and ties.  Components are ranked by posterior, highest first.  Components whose
+posteriors differ by at most ``1e-12`` are tied, and a tie is counted fractionally, as
+the expected score of breaking it uniformly at random: if ``g`` components have a higher
+posterior than the truth and ``t`` (the truth included) have the same, the top-``k``
+credit is ``min(1, max(0, (k - g) / t))``.  The same rule scores the FSM baseline, whose
+candidates are all tied.  The single "predicted" component shown per scenario is the
+first of the highest posteriors in network order (a deterministic display choice that
+no metric uses).
+
+:func:`plot_accuracy` draws the confusion heat map, the reliability diagram and the
+isolation comparison (matplotlib, Agg canvas, imported on call).
+
+References
+----------
+.. [1] REFERENCES.md, section C.2 (evaluation metrics a tool should report).
+.. [2] Brier, G. W., "Verification of forecasts expressed in terms of probability",
+   *Monthly Weather Review* 78(1), 1950.
+.. [3] DeGroot, M. H. and Fienberg, S. E., "The comparison and evaluation of
+   forecasters", *The Statistician* 32, 1983 (reliability diagrams).
+.. [4] Samantaray, A. K. and Ould Bouamama, B., *Model-based Process Supervision: A Bond
+   Graph Approach*, Springer 2008, ch. 5 (fault signature matrix, isolability).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import networkx as nx
+import numpy as np
+import pandas as pd
+
+from bg_core.fsm import FaultSignatureMatrix
+from prognosis.exceptions import NetworkSpecificationError
+from prognosis.inference import ENGINES, Engine, diagnose_batch
+from prognosis.network import PrognosisNetwork
+
+__all__ = [
+    "TIE_TOLERANCE",
+    "AccuracyReport",
+    "evaluate_accuracy",
+    "plot_accuracy",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Posteriors closer than this are tied when ranking components.
+TIE_TOLERANCE: float = 1e-12
+
+_CONFUSION_COLUMNS = ("tp", "fp", "fn", "tn", "precision", "recall")
+_RELIABILITY_COLUMNS = ("bin_lo", "bin_hi", "mean_predicted", "observed", "count")
+
+
+# ---------------------------------------------------------------------------------------
+# Result object
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class AccuracyReport:
+    """Result of :func:`evaluate_accuracy`.
+
+    Attributes
+    ----------
+    summary : dict of str to float
+        Headline figures (counts are ints; an empty denominator gives NaN):
+
+        - ``n_scenarios`` (rows with status "ok"), ``n_failed`` (other rows, ignored),
+          ``n_nominal``, ``n_faulty``, ``n_single``, ``n_double``, ``n_detected_single``,
+          ``n_patterns`` (distinct alarm vectors);
+        - ``top1``, ``top2``: network isolation accuracy over detected single-fault
+          scenarios; ``top1_all``, ``top2_all``: over all single-fault scenarios;
+        - ``fsm_top1``, ``fsm_top2``, ``fsm_top1_all``, ``fsm_top2_all``: the same for
+          FSM-only isolation; ``fsm_exact_rate``: share of detected single-fault
+          scenarios whose alarm vector is some component's signature;
+        - ``best_top1``, ``best_top2``, ``best_top1_all``, ``best_top2_all``: the
+          isolability-class bound;
+        - ``false_alarm_rate`` (nominal scenarios with any alarm),
+          ``false_alarm_rate_posterior`` (nominal scenarios with some component
+          posterior >= threshold), ``missed_detection_rate`` (faulty scenarios without
+          any alarm);
+        - ``brier`` (mean squared error of the posteriors over all scenario-component
+          pairs), ``ece`` (expected calibration error of the reliability bins),
+          ``threshold``.
+    confusion : pandas.DataFrame
+        Index ``component``; columns ``tp``, ``fp``, ``fn``, ``tn`` (ints),
+        ``precision``, ``recall``.
+    per_component : pandas.DataFrame
+        Index ``component``; columns ``n_single``, ``n_detected``, ``detection_rate``,
+        ``top1``, ``top2``, ``top1_all``, ``fsm_top1``, ``fsm_top2``, ``best_top1``,
+        ``best_top2`` (over that component's single-fault scenarios, detected ones
+        unless ``_all``), ``class_size``, ``signature`` (0/1 text in residual order)
+        and ``brier`` (over all scenarios, that component's posterior).
+    per_scenario : pandas.DataFrame
+        One row per scenario: ``scenario_id``, ``truth`` ("nominal", "single" or
+        "double"), ``component``, ``partner_component``, ``pattern``, ``n_alarms``,
+        ``detected``, ``predicted``, ``p_max``, ``p_truth``, ``rank`` (mean rank of the
+        truth under random tie breaking), ``top1``, ``top2``, ``fsm_match`` ("exact",
+        "nearest", "none" or "no-alarm"), ``fsm_candidates``, ``fsm_top1``, ``fsm_top2``,
+        ``class_size``, ``best_top1``, ``best_top2``, then ``P:<component>`` for every
+        component.  Scores are NaN on rows that are not single-fault; the per-row scores
+        ignore detection (the ``_all`` summaries count undetected rows as 0).
+    reliability : pandas.DataFrame
+        One row per probability bin: ``bin_lo``, ``bin_hi``, ``mean_predicted``,
+        ``observed`` (frequency of "faulty"), ``count`` (NaN means for empty bins).
+    components : tuple of str
+        The network's components, in network order.
+    residuals : tuple of str
+        The residuals whose alarms were used, in network order.
+    signature_source : str
+        ``"fsm"`` or ``"network"`` (reachability in the network's graph).
+    engine : str
+        Inference engine used.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from prognosis.network import _demo_network
+    >>> results = pd.DataFrame({
+    ...     "scenario_id": [0, 1, 2, 3], "status": ["ok"] * 4,
+    ...     "component": ["stator", "stator", None, None],
+    ...     "R1:alarm": [True, False, False, True]})
+    >>> report = evaluate_accuracy(_demo_network(), results)
+    >>> report.summary["missed_detection_rate"], report.summary["false_alarm_rate"]
+    (0.5, 0.5)
+    >>> report.confusion.loc["stator", ["tp", "fn"]].tolist()
+    [0, 2]
+    >>> print(report.to_markdown().splitlines()[0])
+    # Diagnosis accuracy
+    """
+
+    summary: dict[str, float]
+    confusion: pd.DataFrame
+    per_component: pd.DataFrame
+    per_scenario: pd.DataFrame
+    reliability: pd.DataFrame
+    components: tuple[str, ...] = field(default=())
+    residuals: tuple[str, ...] = field(default=())
+    signature_source: str = "fsm"
+    engine: str = "pyagrum"
+
+    __hash__ = None  # type: ignore[assignment]  # holds DataFrames
+
+    def to_markdown(self) -> str:
+        """The report as Markdown: summary, confusion, per-component and reliability tables.
+
+        Returns
+        -------
+        str
+            Markdown text (pipe tables), ending in a newline.
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> from prognosis.network import _demo_network
+        >>> results = pd.DataFrame({"status": ["ok"], "component": ["stator"],
+        ...                         "R1:alarm": [True]})
+        >>> text = evaluate_accuracy(_demo_network(), results).to_markdown()
+        >>> "| stator |" in text
+        True
+        """
+        s = self.summary
+        source = (
+            "the fault signature matrix"
+            if self.signature_source == "fsm"
+            else ("reachability in the network graph")
+        )
+        lines = [
+            "# Diagnosis accuracy",
+            "",
+            f"{s['n_scenarios']} scenarios ({s['n_nominal']} nominal, {s['n_single']} "
+            f"single-fault, {s['n_double']} double-fault; {s['n_failed']} failed runs "
+            f"ignored), {s['n_patterns']} distinct alarm patterns over "
+            f"{len(self.residuals)} residuals; engine {self.engine}, threshold "
+            f"{_fmt(s['threshold'])}. Signatures from {source}.",
+            "",
+            "## Isolation (single-fault scenarios)",
+            "",
+        ]
+        iso = pd.DataFrame(
+            {
+                "top-1 (detected)": [s["top1"], s["fsm_top1"], s["best_top1"]],
+                "top-2 (detected)": [s["top2"], s["fsm_top2"], s["best_top2"]],
+                "top-1 (all)": [s["top1_all"], s["fsm_top1_all"], s["best_top1_all"]],
+                "top-2 (all)": [s["top2_all"], s["fsm_top2_all"], s["best_top2_all"]],
+            },
+            index=pd.Index(
+                ["Bayesian network", "FSM only", "best achievable (isolability classes)"],
+                name="method",
+            ),
+        )
+        lines += [_md_table(iso), ""]
+        lines += [
+            "## Detection and calibration",
+            "",
+            _md_table(
+                pd.DataFrame(
+                    {
+                        "value": [
+                            s["false_alarm_rate"],
+                            s["false_alarm_rate_posterior"],
+                            s["missed_detection_rate"],
+                            s["brier"],
+                            s["ece"],
+                        ]
+                    },
+                    index=pd.Index(
+                        [
+                            "false-alarm rate (any alarm, nominal scenarios)",
+                            "false-alarm rate (posterior >= threshold, nominal scenarios)",
+                            "missed-detection rate (faulty scenarios, no alarm)",
+                            "Brier score",
+                            "expected calibration error",
+                        ],
+                        name="metric",
+                    ),
+                )
+            ),
+            "",
+            "## Confusion per component",
+            "",
+            _md_table(self.confusion),
+            "",
+            "## Per component",
+            "",
+            _md_table(self.per_component),
+            "",
+            "## Reliability",
+            "",
+            _md_table(self.reliability, index=False),
+            "",
+        ]
+        return "\n".join(lines)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool | np.bool_):
+        return str(bool(value))
+    if isinstance(value, int | np.integer):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
+        v = float(value)
+        if math.isnan(v):
+            return "-"
+        return f"{v:.3f}" if abs(v) >= 1e-3 or v == 0.0 else f"{v:.2e}"
+    if value is None:
+        return "-"
+    return str(value)
+
+
+def _md_table(frame: pd.DataFrame, *, index: bool = True) -> str:
+    header = ([str(frame.index.name or "")] if index else []) + [str(c) for c in frame.columns]
+    rows = []
+    for label, row in zip(frame.index, frame.itertuples(index=False), strict=True):
+        cells = ([_fmt(label)] if index else []) + [_fmt(v) for v in row]
+        rows.append("| " + " | ".join(cells) + " |")
+    rule = "| " + " | ".join("---" for _ in header) + " |"
+    return "\n".join(["| " + " | ".join(header) + " |", rule, *rows])
+
+
+# ---------------------------------------------------------------------------------------
+# Input checks
+# ---------------------------------------------------------------------------------------
+
+
+def _is_missing(value: Any) -> bool:
+    if value is None or value is pd.NA:
+        return True
+    if isinstance(value, float | np.floating) and math.isnan(value):
+        return True
+    return isinstance(value, str) and value.strip() == ""
+
+
+def _labels(frame: pd.DataFrame, column: str, components: Sequence[str]) -> list[str | None]:
+    if column not in frame.columns:
+        if column == "partner_component":
+            return [None] * len(frame)
+        raise NetworkSpecificationError(
+            f"results: no column '{column}'; expected the scenario labels of a campaign "
+            "results frame (None for nominal scenarios)"
+        )
+    known = set(components)
+    out: list[str | None] = []
+    ids = _scenario_ids(frame)
+    for sid, value in zip(ids, frame[column].tolist(), strict=True):
+        if _is_missing(value):
+            out.append(None)
+        elif str(value) in known:
+            out.append(str(value))
+        else:
+            raise NetworkSpecificationError(
+                f"results: scenario {sid!r}, column '{column}': unknown component "
+                f"{value!r}; expected one of the network's components {tuple(components)}"
+            )
+    return out
+
+
+def _scenario_ids(frame: pd.DataFrame) -> list[Any]:
+    values = frame["scenario_id"].tolist() if "scenario_id" in frame.columns else frame.index
+    return [v.item() if isinstance(v, np.generic) else v for v in values]
+
+
+def _alarms(frame: pd.DataFrame, net: PrognosisNetwork) -> np.ndarray:
+    ids = _scenario_ids(frame)
+    out = np.zeros((len(frame), len(net.residuals)), dtype=bool)
+    for j, residual in enumerate(net.residuals):
+        column = f"{residual}:alarm"
+        if column not in frame.columns:
+            raise NetworkSpecificationError(
+                f"results: no column '{column}' for residual node '{residual}' of network "
+                f"'{net.name}'; expected one boolean alarm column per residual node"
+            )
+        for i, value in enumerate(frame[column].tolist()):
+            if isinstance(value, bool | np.bool_):
+                out[i, j] = bool(value)
+            elif isinstance(value, int | float | np.integer | np.floating) and value in (0, 1):
+                out[i, j] = bool(value)
+            else:
+                raise NetworkSpecificationError(
+                    f"results: scenario {ids[i]!r}, column '{column}': alarm {value!r} is not "
+                    "a boolean; expected True/False (or 0/1)"
+                )
+    return out
+
+
+def _check_network(net: PrognosisNetwork) -> None:
+    if not isinstance(net, PrognosisNetwork):
+        raise NetworkSpecificationError(
+            f"net: expected a PrognosisNetwork, found {type(net).__name__}"
+        )
+    if not net.has_layers or not net.components or not net.residuals:
+        raise NetworkSpecificationError(
+            f"network '{net.name}': accuracy needs layer information with at least one "
+            "component and one residual node"
+        )
+    for node in (*net.components, *net.residuals):
+        if net.nominal_state(node) is None:
+            raise NetworkSpecificationError(
+                f"{net.layers[node]} '{node}': states {net.states[node]} have no nominal "
+                "state; expected 'ok' (component) or '0' (residual)"
+            )
+    for residual in net.residuals:
+        if set(net.states[residual]) != {"0", "1"}:
+            raise NetworkSpecificationError(
+                f"residual '{residual}': states {net.states[residual]}; expected ('0', '1') "
+                "to read the campaign's boolean alarms"
+            )
+
+
+def _signatures(net: PrognosisNetwork, fsm: FaultSignatureMatrix | None) -> tuple[np.ndarray, str]:
+    """Binary signature of every network component over the network's residuals."""
+    components, residuals = list(net.components), list(net.residuals)
+    if fsm is None:
+        graph = net.to_digraph()
+        rows = []
+        for c in components:
+            reach = nx.descendants(graph, c)
+            rows.append([r in reach for r in residuals])
+        return np.array(rows, dtype=bool).reshape(len(components), len(residuals)), "network"
+    if not isinstance(fsm, FaultSignatureMatrix):
+        raise NetworkSpecificationError(
+            f"fsm: expected a FaultSignatureMatrix or None, found {type(fsm).__name__}"
+        )
+    comp = fsm.by_component()
+    missing = [r for r in residuals if r not in comp.residuals]
+    if missing:
+        raise NetworkSpecificationError(
+            f"fsm of model '{comp.model}' has no column for residual node '{missing[0]}'; "
+            f"expected every residual of network '{net.name}' among {comp.residuals}"
+        )
+    cols = [comp.residuals.index(r) for r in residuals]
+    by_name: dict[str, np.ndarray] = {}
+    for i, name in enumerate(comp.faults):
+        # FSM rows of sensors are named "sensor:<name>", catalogue health nodes
+        # "sensor_<name>": match the exact name first, then with ':' read as '_'.
+        key = name if name in net.components else name.replace(":", "_")
+        if key in net.components and key not in by_name:
+            by_name[key] = np.asarray(comp.matrix[i, cols], dtype=bool)
+    sig = np.zeros((len(components), len(residuals)), dtype=bool)
+    for k, c in enumerate(components):
+        if c in by_name:
+            sig[k] = by_name[c]
+    return sig, "fsm"
+
+
+# ---------------------------------------------------------------------------------------
+# Scores
+# ---------------------------------------------------------------------------------------
+
+
+def _topk_credit(p: np.ndarray, truth: int, k: int) -> float:
+    """Expected top-k hit of ``truth`` when ties in ``p`` are broken uniformly."""
+    pt = p[truth]
+    greater = int(np.sum(p > pt + TIE_TOLERANCE))
+    tied = int(np.sum(np.abs(p - pt) <= TIE_TOLERANCE))
+    return float(min(1.0, max(0.0, (k - greater) / tied)))
+
+
+def _fsm_candidates(sig: np.ndarray, pattern: np.ndarray) -> tuple[np.ndarray, str]:
+    """Exact signature matches, else the detectable rows nearest in Hamming distance."""
+    if not pattern.any():
+        return np.zeros(len(sig), dtype=bool), "no-alarm"
+    exact = (sig == pattern).all(axis=1)
+    if exact.any():
+        return exact, "exact"
+    detectable = sig.any(axis=1)
+    if not detectable.any():
+        return np.zeros(len(sig), dtype=bool), "none"
+    distance = np.where(detectable, (sig != pattern).sum(axis=1), np.iinfo(np.int64).max)
+    return distance == distance.min(), "nearest"
+
+
+def _mean(values: np.ndarray) -> float:
+    return float(np.mean(values)) if values.size else math.nan
+
+
+def _ratio(num: float, den: float) -> float:
+    return float(num / den) if den else math.nan
+
+
+def _reliability(p: np.ndarray, y: np.ndarray, n_bins: int) -> pd.DataFrame:
+    edges = np.linspace(0.0, 1.0, n_bins + 1)
+    idx = np.clip(np.digitize(p, edges[1:-1], right=False), 0, n_bins - 1)
+    count = np.bincount(idx, minlength=n_bins)
+    sum_p = np.bincount(idx, weights=p, minlength=n_bins)
+    sum_y = np.bincount(idx, weights=y.astype(float), minlength=n_bins)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_p = np.where(count > 0, sum_p / np.maximum(count, 1), np.nan)
+        observed = np.where(count > 0, sum_y / np.maximum(count, 1), np.nan)
+    return pd.DataFrame(
+        {
+            "bin_lo": edges[:-1],
+            "bin_hi": edges[1:],
+            "mean_predicted": mean_p,
+            "observed": observed,
+            "count": count.astype(int),
+        },
+        columns=list(_RELIABILITY_COLUMNS),
+    )
+
+
+def evaluate_accuracy(
+    net: PrognosisNetwork,
+    results: pd.DataFrame,
+    *,
+    fsm: FaultSignatureMatrix | None = None,
+    threshold: float = 0.5,
+    engine: Engine = "pyagrum",
+    n_bins: int = 10,
+) -> AccuracyReport:
+    """Score the network's component posteriors on a labelled (held-out) campaign.
+
+    Only rows with ``status == "ok"`` are used.  The evidence of a row is the alarm of
+    every residual node of the network (column ``<residual>:alarm``); the truth is the
+    set of its ``component`` and ``partner_component`` labels (both missing: a nominal
+    scenario; a missing ``partner_component`` column means no double faults).
+
+    Parameters
+    ----------
+    net : PrognosisNetwork
+        A network with layers (components and residual nodes with states ``0``/``1``).
+    results : pandas.DataFrame
+        Campaign results frame (:func:`prognosis.campaign.load_campaign_results`), with
+        ``status``, ``component``, optionally ``partner_component`` and
+        ``scenario_id``, and the alarm columns.
+    fsm : FaultSignatureMatrix, optional
+        Signature matrix for the FSM-only baseline and the isolability classes; a
+        parameter-level matrix is reduced with ``by_component()``.  Rows are matched to
+        the network's components by name (``sensor:w_m`` also matches ``sensor_w_m``);
+        rows of other components are dropped (both methods choose among the network's
+        components) and a network component without a row gets an all-zero signature.
+        Only the columns of the network's residuals are used.  ``None``: each
+        component's signature is the set of residuals reachable from it in the network.
+    threshold : float, optional
+        A component is predicted faulty when its posterior is at least this.
+    engine : {"pyagrum", "pyagrum-ss", "pgmpy"}, optional
+        Inference engine.
+    n_bins : int, optional
+        Number of equal-width bins of the reliability table.
+
+    Returns
+    -------
+    AccuracyReport
+        Summary, confusion, per-component, per-scenario and reliability tables.
+
+    Raises
+    ------
+    NetworkSpecificationError
+        If the network has no layers, a residual's alarm column is missing or holds a
+        non-boolean value, a label names no component of the network, a required
+        column is missing, there is no row with status "ok", the FSM lacks a residual
+        of the network, or an option is invalid.
+    InferenceError
+        If an alarm pattern has probability zero under the network.
+
+    Notes
+    -----
+    FSM-only isolation: the candidates are the components whose signature row equals
+    the alarm vector.  When none does (an alarm pattern no single fault explains), the
+    fallback candidates are the detectable components (non-zero row) nearest to the
+    vector in Hamming distance (``fsm_match = "nearest"``).  Top-1 credit is
+    ``1/|candidates|`` if the truth is a candidate, top-2 ``min(1, 2/|candidates|)``.
+
+    Best achievable: the truth's isolability class (components with the same signature)
+    of size ``k`` gives at best ``1/k`` top-1 and ``min(1, 2/k)`` top-2 to a method that
+    only knows the binary signatures.  It bounds structural isolation, not the network:
+    when the campaign's fault mix or the alarm statistics differ within a class, a
+    posterior can beat it.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from prognosis.network import _demo_network
+    >>> results = pd.DataFrame({
+    ...     "status": ["ok", "ok", "ok", "failed"],
+    ...     "component": ["stator", None, None, "stator"],
+    ...     "partner_component": [None] * 4,
+    ...     "R1:alarm": [True, False, True, False]})
+    >>> r = evaluate_accuracy(_demo_network(), results)
+    >>> r.summary["n_scenarios"], r.summary["n_failed"], r.summary["top1"]
+    (3, 1, 1.0)
+    >>> round(r.summary["brier"], 4)  # ((1 - 0.1538)**2 + 0.0011**2 + 0.1538**2) / 3
+    0.2465
+
+    References
+    ----------
+    .. [1] REFERENCES.md, section C.2.
+    .. [2] Brier, G. W., "Verification of forecasts expressed in terms of probability",
+       *Monthly Weather Review* 78(1), 1950.
+    """
+    _check_network(net)
+    if engine not in ENGINES:
+        raise NetworkSpecificationError(f"engine {engine!r} is unknown; expected one of {ENGINES}")
+    if (
+        isinstance(threshold, bool)
+        or not isinstance(threshold, int | float)
+        or not (0.0 <= float(threshold) <= 1.0)
+    ):
+        raise NetworkSpecificationError(f"threshold={threshold!r}: expected a number in [0, 1]")
+    if isinstance(n_bins, bool) or not isinstance(n_bins, int) or n_bins < 1:
+        raise NetworkSpecificationError(f"n_bins={n_bins!r}: expected a positive integer")
+    if not isinstance(results, pd.DataFrame):
+        raise NetworkSpecificationError(
+            f"results: expected a pandas DataFrame, found {type(results).__name__}"
+        )
+    if "status" not in results.columns:
+        raise NetworkSpecificationError(
+            "results: no column 'status'; expected a campaign results frame"
+        )
+    ok_mask = (results["status"] == "ok").to_numpy()
+    frame = results.loc[ok_mask]
+    n_failed = int(len(results) - len(frame))
+    if frame.empty:
+        raise NetworkSpecificationError(
+            f"results: no row with status 'ok' (of {len(results)} rows); nothing to evaluate"
+        )
+    components = tuple(net.components)
+    residuals = tuple(net.residuals)
+    primary = _labels(frame, "component", components)
+    partner = _labels(frame, "partner_component", components)
+    alarms = _alarms(frame, net)
+    sig, source = _signatures(net, fsm)
+    ids = _scenario_ids(frame)
+    n, m = len(frame), len(components)
+    col = {c: j for j, c in enumerate(components)}
+
+    # Truth
+    y = np.zeros((n, m), dtype=bool)
+    for i, (a, b) in enumerate(zip(primary, partner, strict=True)):
+        for label in (a, b):
+            if label is not None:
+                y[i, col[label]] = True
+    n_true = y.sum(axis=1)
+    single = n_true == 1
+    nominal = n_true == 0
+    faulty = ~nominal
+    truth_kind = np.where(nominal, "nominal", np.where(single, "single", "double"))
+
+    # Posteriors, one query per distinct alarm pattern
+    log = pd.DataFrame(
+        {r: np.where(alarms[:, j], "1", "0") for j, r in enumerate(residuals)},
+        index=pd.RangeIndex(n),
+    )
+    post = diagnose_batch(net, log, engine=engine, id_columns=(), targets=list(components))
+    p = np.zeros((n, m), dtype=float)
+    for j, c in enumerate(components):
+        names = [k for k in post.columns if k == c or str(k).startswith(f"{c}=")]
+        p[:, j] = post[names].to_numpy(dtype=float).sum(axis=1)
+    p = np.clip(p, 0.0, 1.0)
+    detected = alarms.any(axis=1)
+    patterns = ["".join("1" if a else "0" for a in row) for row in alarms]
+
+    # Isolation scores per single-fault row
+    nan = np.full(n, np.nan)
+    top1, top2, rank = nan.copy(), nan.copy(), nan.copy()
+    p_truth = nan.copy()
+    fsm_top1, fsm_top2, best_top1, best_top2 = nan.copy(), nan.copy(), nan.copy(), nan.copy()
+    class_size = np.full(n, -1, dtype=int)
+    fsm_match: list[str] = []
+    fsm_text: list[str] = []
+    cache: dict[str, tuple[np.ndarray, str]] = {}
+    for i in range(n):
+        if patterns[i] not in cache:
+            cache[patterns[i]] = _fsm_candidates(sig, alarms[i])
+        cand, how = cache[patterns[i]]
+        fsm_match.append(how)
+        fsm_text.append(", ".join(c for c, x in zip(components, cand, strict=True) if x))
+        if not single[i]:
+            continue
+        t = int(np.flatnonzero(y[i])[0])
+        p_truth[i] = p[i, t]
+        top1[i] = _topk_credit(p[i], t, 1)
+        top2[i] = _topk_credit(p[i], t, 2)
+        greater = int(np.sum(p[i] > p[i, t] + TIE_TOLERANCE))
+        tied = int(np.sum(np.abs(p[i] - p[i, t]) <= TIE_TOLERANCE))
+        rank[i] = greater + (tied + 1) / 2
+        size = int(cand.sum())
+        fsm_top1[i] = 1.0 / size if cand[t] else 0.0
+        fsm_top2[i] = min(1.0, 2.0 / size) if cand[t] else 0.0
+        k = int((sig == sig[t]).all(axis=1).sum())
+        class_size[i] = k
+        best_top1[i] = 1.0 / k
+        best_top2[i] = min(1.0, 2.0 / k)
+    predicted = [components[int(np.argmax(row))] for row in p]
+
+    det_single = single & detected
+
+    def over(values: np.ndarray, mask: np.ndarray, *, all_rows: bool = False) -> float:
+        if all_rows:
+            return _mean(np.where(detected[mask], values[mask], 0.0))
+        return _mean(values[mask & detected])
+
+    pred = p >= float(threshold)
+    tp = (pred & y).sum(axis=0)
+    fp = (pred & ~y).sum(axis=0)
+    fn = (~pred & y).sum(axis=0)
+    tn = (~pred & ~y).sum(axis=0)
+    confusion = pd.DataFrame(
+        {
+            "tp": tp.astype(int),
+            "fp": fp.astype(int),
+            "fn": fn.astype(int),
+            "tn": tn.astype(int),
+            "precision": [_ratio(a, a + b) for a, b in zip(tp, fp, strict=True)],
+            "recall": [_ratio(a, a + b) for a, b in zip(tp, fn, strict=True)],
+        },
+        index=pd.Index(components, name="component"),
+        columns=list(_CONFUSION_COLUMNS),
+    )
+
+    sq = (p - y.astype(float)) ** 2
+    reliability = _reliability(p.ravel(), y.ravel(), n_bins)
+    weight = reliability["count"].to_numpy() / p.size
+    gaps = np.abs(reliability["mean_predicted"] - reliability["observed"]).to_numpy()
+    ece = float(np.nansum(weight * gaps))
+
+    rows = []
+    for j in range(m):
+        mine = single & y[:, j]
+        rows.append(
+            {
+                "n_single": int(mine.sum()),
+                "n_detected": int((mine & detected).sum()),
+                "detection_rate": _ratio(int((mine & detected).sum()), int(mine.sum())),
+                "top1": over(top1, mine),
+                "top2": over(top2, mine),
+                "top1_all": over(top1, mine, all_rows=True),
+                "fsm_top1": over(fsm_top1, mine),
+                "fsm_top2": over(fsm_top2, mine),
+                "best_top1": over(best_top1, mine),
+                "best_top2": over(best_top2, mine),
+                "class_size": int((sig == sig[j]).all(axis=1).sum()),
+                "signature": "".join("1" if x else "0" for x in sig[j]),
+                "brier": float(np.mean(sq[:, j])),
+            }
+        )
+    per_component = pd.DataFrame(rows, index=pd.Index(components, name="component"))
+
+    per_scenario = pd.DataFrame(
+        {
+            "scenario_id": ids,
+            "truth": truth_kind,
+            "component": primary,
+            "partner_component": partner,
+            "pattern": patterns,
+            "n_alarms": alarms.sum(axis=1).astype(int),
+            "detected": detected,
+            "predicted": predicted,
+            "p_max": p.max(axis=1),
+            "p_truth": p_truth,
+            "rank": rank,
+            "top1": top1,
+            "top2": top2,
+            "fsm_match": fsm_match,
+            "fsm_candidates": fsm_text,
+            "fsm_top1": fsm_top1,
+            "fsm_top2": fsm_top2,
+            "class_size": np.where(class_size > 0, class_size, 0),
+            "best_top1": best_top1,
+            "best_top2": best_top2,
+            **{f"P:{c}": p[:, j] for j, c in enumerate(components)},
+        }
+    )
+
+    n_nominal = int(nominal.sum())
+    n_faulty = int(faulty.sum())
+    summary: dict[str, float] = {
+        "n_scenarios": n,
+        "n_failed": n_failed,
+        "n_nominal": n_nominal,
+        "n_faulty": n_faulty,
+        "n_single": int(single.sum()),
+        "n_double": int((n_true >= 2).sum()),
+        "n_detected_single": int(det_single.sum()),
+        "n_patterns": len(cache),
+        "top1": over(top1, single),
+        "top2": over(top2, single),
+        "top1_all": over(top1, single, all_rows=True),
+        "top2_all": over(top2, single, all_rows=True),
+        "fsm_top1": over(fsm_top1, single),
+        "fsm_top2": over(fsm_top2, single),
+        "fsm_top1_all": over(fsm_top1, single, all_rows=True),
+        "fsm_top2_all": over(fsm_top2, single, all_rows=True),
+        "fsm_exact_rate": _mean(np.array([fsm_match[i] == "exact" for i in range(n)])[det_single]),
+        "best_top1": over(best_top1, single),
+        "best_top2": over(best_top2, single),
+        "best_top1_all": over(best_top1, single, all_rows=True),
+        "best_top2_all": over(best_top2, single, all_rows=True),
+        "false_alarm_rate": _ratio(int((nominal & detected).sum()), n_nominal),
+        "false_alarm_rate_posterior": _ratio(int((nominal & pred.any(axis=1)).sum()), n_nominal),
+        "missed_detection_rate": _ratio(int((faulty & ~detected).sum()), n_faulty),
+        "brier": float(np.mean(sq)),
+        "ece": ece,
+        "threshold": float(threshold),
+    }
+    logger.debug("evaluate_accuracy: %d scenarios, %d patterns", n, len(cache))
+    return AccuracyReport(
+        summary=summary,
+        confusion=confusion,
+        per_component=per_component,
+        per_scenario=per_scenario,
+        reliability=reliability,
+        components=components,
+        residuals=residuals,
+        signature_source=source,
+        engine=str(engine),
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# Figures
+# ---------------------------------------------------------------------------------------
+
+
+def plot_accuracy(report: AccuracyReport, out_dir: str | os.PathLike[str]) -> dict[str, Path]:
+    """Write the accuracy figures as PNG files.
+
+    Parameters
+    ----------
+    report : AccuracyReport
+        Result of :func:`evaluate_accuracy`.
+    out_dir : path-like
+        Folder for the figures (created if missing).
+
+    Returns
+    -------
+    dict of str to pathlib.Path
+        ``"confusion"`` (confusion.png: per-component heat map of TP/FN and FP/TN rates
+        with counts), ``"reliability"`` (reliability.png: observed frequency against
+        mean predicted probability with the diagonal, binomial error bars and bin
+        counts) and ``"isolation"`` (isolation.png: top-1 and top-2 of the network,
+        FSM-only isolation and the best achievable, per component and overall).
+
+    Raises
+    ------
+    ImportError
+        If matplotlib is not installed.
+    NetworkSpecificationError
+        If ``report`` is not an :class:`AccuracyReport` or ``out_dir`` is a file.
+
+    Examples
+    --------
+    >>> import pandas as pd, tempfile
+    >>> from prognosis.network import _demo_network
+    >>> results = pd.DataFrame({"status": ["ok"] * 2, "component": ["stator", None],
+    ...                         "R1:alarm": [True, False]})
+    >>> report = evaluate_accuracy(_demo_network(), results)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     paths = plot_accuracy(report, tmp)
+    ...     sorted(paths), all(p.stat().st_size > 0 for p in paths.values())
+    (['confusion', 'isolation', 'reliability'], True)
+    """
+    if not isinstance(report, AccuracyReport):
+        raise NetworkSpecificationError(
+            f"report: expected an AccuracyReport, found {type(report).__name__}"
+        )
+    try:
+        from matplotlib.figure import Figure
+    except ImportError as err:  # pragma: no cover - matplotlib is a dependency here
+        raise ImportError("plot_accuracy needs matplotlib (pip install matplotlib)") from err
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise NetworkSpecificationError(f"out_dir '{out}' is a file; expected a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "confusion": _plot_confusion(report, out / "confusion.png", Figure),
+        "reliability": _plot_reliability(report, out / "reliability.png", Figure),
+        "isolation": _plot_isolation(report, out / "isolation.png", Figure),
+    }
+    return paths
+
+
+def _save(fig: Any, path: Path) -> Path:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def _plot_confusion(report: AccuracyReport, path: Path, figure: Any) -> Path:
+    c = report.confusion
+    comps = list(c.index)
+    counts = c[["tp", "fn", "fp", "tn"]].to_numpy(dtype=float)
+    pos = counts[:, 0] + counts[:, 1]
+    neg = counts[:, 2] + counts[:, 3]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rates = np.column_stack(
+            [counts[:, 0] / pos, counts[:, 1] / pos, counts[:, 2] / neg, counts[:, 3] / neg]
+        )
+    # TP and TN are good (green), FN and FP bad: colour each cell by "goodness".
+    good = np.column_stack([rates[:, 0], 1 - rates[:, 1], 1 - rates[:, 2], rates[:, 3]])
+    height = 1.2 + 0.42 * len(comps)
+    fig = figure(figsize=(7.6, height), layout="constrained")
+    ax = fig.add_subplot()
+    image = ax.imshow(np.ma.masked_invalid(good), cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
+    for i in range(len(comps)):
+        for j in range(4):
+            rate = rates[i, j]
+            text = f"{int(counts[i, j])}" + ("" if math.isnan(rate) else f"\n{rate:.0%}")
+            ax.text(j, i, text, ha="center", va="center", fontsize=8, linespacing=0.95)
+    ax.set_xticks(
+        range(4),
+        labels=[
+            "TP\n(faulty, flagged)",
+            "FN\n(faulty, missed)",
+            "FP\n(ok, flagged)",
+            "TN\n(ok, clear)",
+        ],
+        fontsize=8,
+    )
+    ax.xaxis.tick_top()
+    ylabels = [
+        f"{comp}  P={_fmt(c.loc[comp, 'precision'])} R={_fmt(c.loc[comp, 'recall'])}"
+        for comp in comps
+    ]
+    ax.set_yticks(range(len(comps)), labels=ylabels, fontsize=8)
+    ax.axvline(1.5, color="white", linewidth=3)
+    ax.tick_params(length=0)
+    for side in ax.spines.values():
+        side.set_visible(False)
+    bar = fig.colorbar(image, ax=ax, fraction=0.04, pad=0.02)
+    bar.set_label("share of the truth class (green = correct)", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
+    ax.set_title(
+        f"Per-component confusion (posterior >= {report.summary['threshold']:g}); "
+        "P = precision, R = recall",
+        fontsize=9,
+    )
+    return _save(fig, path)
+
+
+def _plot_reliability(report: AccuracyReport, path: Path, figure: Any) -> Path:
+    rel = report.reliability
+    fig = figure(figsize=(5.6, 6.0), layout="constrained")
+    top, bottom = fig.subplots(2, 1, height_ratios=(3, 1.2), sharex=True)
+    top.plot([0, 1], [0, 1], color="0.55", linestyle="--", linewidth=1, label="perfect calibration")
+    have = rel["count"] > 0
+    x = rel.loc[have, "mean_predicted"].to_numpy()
+    obs = rel.loc[have, "observed"].to_numpy()
+    cnt = rel.loc[have, "count"].to_numpy()
+    err = 1.96 * np.sqrt(np.clip(x * (1 - x), 0, None) / np.maximum(cnt, 1))
+    top.errorbar(
+        x,
+        obs,
+        yerr=err,
+        fmt="o-",
+        color="tab:blue",
+        markersize=5,
+        capsize=3,
+        linewidth=1.2,
+        label="observed (95% band of a calibrated forecast)",
+    )
+    top.set_xlim(-0.02, 1.02)
+    top.set_ylim(-0.02, 1.02)
+    top.set_ylabel("observed frequency of 'faulty'")
+    top.set_title(
+        f"Reliability of P(component faulty | alarms)\nBrier {_fmt(report.summary['brier'])}, "
+        f"ECE {_fmt(report.summary['ece'])}",
+        fontsize=10,
+    )
+    top.legend(loc="upper left", fontsize=8, frameon=False)
+    top.grid(alpha=0.3)
+    centres = (rel["bin_lo"] + rel["bin_hi"]).to_numpy() / 2
+    widths = (rel["bin_hi"] - rel["bin_lo"]).to_numpy() * 0.9
+    counts = rel["count"].to_numpy()
+    bottom.bar(centres, np.where(counts > 0, counts, np.nan), width=widths, color="tab:gray")
+    if counts.max() > 0 and counts[counts > 0].max() / max(1, counts[counts > 0].min()) > 50:
+        bottom.set_yscale("log")
+    for xc, k in zip(centres, counts, strict=True):
+        if k > 0:
+            bottom.annotate(
+                str(int(k)),
+                (xc, k),
+                ha="center",
+                va="bottom",
+                fontsize=7,
+                xytext=(0, 1),
+                textcoords="offset points",
+            )
+    bottom.set_ylim(top=max(1, counts.max()) * (3 if bottom.get_yscale() == "log" else 1.25))
+    bottom.set_xlabel("predicted probability (bin)")
+    bottom.set_ylabel("pairs")
+    return _save(fig, path)
+
+
+def _plot_isolation(report: AccuracyReport, path: Path, figure: Any) -> Path:
+    pc = report.per_component
+    s = report.summary
+    keep = pc.index[pc["n_detected"] > 0].tolist()
+    groups = [*keep, "overall"]
+
+    def column(name: str) -> np.ndarray:
+        return np.array([*pc.loc[keep, name].to_numpy(dtype=float), float(s[name])])
+
+    methods = (
+        ("Bayesian network", "top", "tab:blue"),
+        ("FSM only", "fsm_top", "tab:orange"),
+        ("best achievable", "best_top", "0.6"),
+    )
+    width = max(6.5, 0.75 * len(groups) + 2.5)
+    fig = figure(figsize=(width, 5.4), layout="constrained")
+    axes = fig.subplots(2, 1, sharex=True)
+    xs = np.arange(len(groups), dtype=float)
+    bar_w = 0.26
+    for ax, k in zip(axes, (1, 2), strict=True):
+        for m, (label, prefix, colour) in enumerate(methods):
+            values = column(f"{prefix}{k}")
+            ax.bar(
+                xs + (m - 1) * bar_w,
+                np.nan_to_num(values),
+                width=bar_w,
+                color=colour,
+                label=label,
+                edgecolor="white",
+                linewidth=0.5,
+            )
+        ax.set_ylim(0, 1.05)
+        ax.set_ylabel(f"top-{k} accuracy")
+        ax.axvline(len(groups) - 1.5, color="0.3", linewidth=0.8, linestyle=":")
+        ax.grid(axis="y", alpha=0.3)
+        ax.set_axisbelow(True)
+    detected = [int(pc.loc[c, "n_detected"]) for c in keep] + [int(s["n_detected_single"])]
+    axes[1].set_xticks(
+        xs, labels=[f"{g}\n(n={d})" for g, d in zip(groups, detected, strict=True)], fontsize=8
+    )
+    if len(groups) > 7:
+        for label in axes[1].get_xticklabels():
+            label.set_rotation(30)
+            label.set_ha("right")
+    axes[0].legend(
+        ncols=3, fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False
+    )
+    fig.suptitle("Isolation accuracy on detected single-fault scenarios", fontsize=10)
+    return _save(fig, path)
