@@ -381,6 +381,9 @@ class _Builder:
             else:
                 qexpr = _invert(el.law.expr, e, LAW_SYMBOLS["q"], f"C {el.name!r}")
             self.put(f, self.deriv(qexpr, sympy.Integer(s), el.name), el.name)
+            # Its energy variable is no state but an algebraic one: a law elsewhere that
+            # reads q_<C> (a modulated element, a nonlinear R) gets q = c*e.
+            self.put(sympy.Symbol(state_name(el.name, el.kind)), qexpr, el.name)
 
     def _el_i(self, el: Element, bonds: tuple[Bond, ...]) -> None:
         (b,) = bonds
@@ -400,6 +403,8 @@ class _Builder:
             else:
                 pexpr = _invert(el.law.expr, s * f, LAW_SYMBOLS["p"], f"I {el.name!r}")
             self.put(e, self.deriv(pexpr, sympy.Integer(1), el.name), el.name)
+            # As for C: p_<I> of a storage element in derivative causality is p = i*f.
+            self.put(sympy.Symbol(state_name(el.name, el.kind)), pexpr, el.name)
 
     def _field_bonds(self, el: Element) -> list[Bond]:
         return [self.bg.port_bond(el.name, port) for port in el.ports]
@@ -883,7 +888,7 @@ def to_latex(eqs: StateEquations) -> str:
     >>> from bg_core.causality import assign_causality
     >>> bg = load_example("series_rlc")
     >>> print(to_latex(derive_state_equations(bg, assign_causality(bg))).splitlines()[1])
-    \\dot{p}_{L} &= - \\frac{R p_{L}}{L} - \\frac{q_{C}}{C} + E \\\\
+    \\dot{p_{L}} &= E - \\frac{R p_{L}}{L} - \\frac{q_{C}}{C} \\\\
     """
     lines = ["\\begin{align*}"]
     names = {s: sympy.Symbol(_latex_name(s.name)) for s in

@@ -133,7 +133,7 @@ def rlc_ladder(n: int) -> BondGraph:
     Examples
     --------
     >>> bg = rlc_ladder(3)
-    >>> len(bg.elements)
-    18
+    >>> len(bg.elements)   # a source, five elements per cell, the load
+    17
     """
     return loads_model(rlc_ladder_toml(n), name=f"rlc_ladder_{n}")

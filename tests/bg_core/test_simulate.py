@@ -154,3 +154,36 @@ def test_laws_with_abs_and_sign_of_a_state_compile():
     assert res.success, res.message
     # terminal velocity: 1 = c v^2 + 0.01
     assert res["p_M"][-1] == pytest.approx(math.sqrt(0.99 / 0.5), rel=1e-4)
+
+
+def test_a_law_may_read_the_state_of_a_storage_element_in_derivative_causality():
+    """Two rigidly coupled inertias on one 1-junction: J2 takes derivative causality, so
+    p_J2 is no state but p_J2 = J2*f = J2*p_J1/J1.  A friction law e = c*p_J2 then gives
+    dp_J1/dt = J1*(T - c*J2*p_J1/J1)/(J1 + J2), a first-order lag with the analytic
+    solution p_J1(t) = (J1*T/(c*J2))*(1 - exp(-c*J2*t/(J1 + J2)))."""
+    bg = loads_model(textwrap.dedent("""
+        bonds = ["T -> j", "j -> J1", "j -> J2", "j -> R"]
+        [model]
+        name = "coupled_inertias"
+        [parameters]
+        J1 = 1.0
+        J2 = 2.0
+        c = 0.1
+        [inputs]
+        T = "1"
+        [elements]
+        T = { type = "Se", effort = "T" }
+        j = { type = "1" }
+        J1 = { type = "I", i = "J1" }
+        J2 = { type = "I", i = "J2" }
+        R = { type = "R", law = "e = c*p_J2" }
+    """))
+    ca = assign_causality(bg)
+    assert ca.derivative == ("J2",)
+    eqs = derive_state_equations(bg, ca)
+    res = simulate(eqs, 3.0, n_points=31, rtol=1e-10, atol=1e-12)
+    assert res.success, res.message
+    t = res.t
+    k = 0.1 * 2.0 / 3.0
+    exact = (1.0 / (0.1 * 2.0)) * (1.0 - np.exp(-k * t))
+    np.testing.assert_allclose(res.to_frame()["p_J1"], exact, rtol=1e-7, atol=1e-10)
