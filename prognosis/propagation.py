@@ -1,0 +1,797 @@
+"""The fault-propagation DAG: component health -> physical variables -> residuals.
+
+The DAG is the structure of the prognosis Bayesian network (REFERENCES.md C.1).  It is
+read off the causal signal graph of the diagnostic bond graph
+(:meth:`bg_core.dbg.DiagnosticBondGraph.signal_graph`): a fault of a parameter or a sensor
+travels along the diagnostic causality, through the bond variables it changes, to the
+residual sinks of the ARRs it enters.
+
+Three layers of nodes (the conventions of :func:`prognosis.network.validate_structure`):
+
+- **component** nodes (states ``ok``/``faulty``): the health of each component of the
+  fault catalogue (a parameter fault's ``component``; ``sensor_<name>`` for a sensor
+  fault), or, without a catalogue, the model's component tags
+  (:func:`bg_core.fsm.fault_components`) plus ``sensor_<name>`` per sensor;
+- **variable** nodes (states ``low``/``normal``/``high``): named physical variables on the
+  causal paths, by default the model outputs (``[outputs]`` of the model file, such as
+  ``T_mesh``), each tied to its bond variable of the diagnostic bond graph
+  (``e[gear.mesh]``);
+- **residual** nodes (states ``0``/``1``): the ARRs.
+
+Edges.  For every fault ``f`` of a component ``c`` and every ARR ``r`` that the fault
+signature matrix marks for ``f`` (analytical signature: a parameter that cancels out
+after elimination does not mark the ARR, so its structural paths are not walked), the
+causal paths ``f -> ... -> r`` of the signal graph are walked, at most ``max_paths``
+per pair, shortest first (as :func:`bg_core.dbg.causal_paths`).  The variable nodes met
+on a path, in order, give the chain ``c -> v1 -> ... -> vk -> r``; a path that meets none
+gives ``c -> r``.  A sensor fault's path starts at the sensor's node.  A marked pair with
+no causal path (a fault entering through an observer's dynamics only) gets a direct
+``c -> r`` edge.
+
+**Acyclicity and the FSM (the resolution rule).**  The chains of all pairs are processed
+in one deterministic order: shortest signal-graph path first, then fault order, ARR order
+and path rank.  Each chain is added edge by edge; an edge ``u -> w`` is *cut* (not added,
+recorded in ``dag.graph["cut_edges"]`` with its reason in ``dag.graph["cut_reasons"]``)
+when
+
+- it would close a cycle (``w`` is already an ancestor of ``u``: a loop through junctions,
+  such as torque and speed around an inertia), reason ``"cycle"``; or
+- it would make a component an ancestor of a residual that the component-level FSM does
+  not mark for it (possible only where a parameter cancels out of an ARR that its causal
+  paths reach), reason ``"fsm"``.
+
+A cut variable is skipped and the chain goes on from the last node kept (so ``u -> w``
+becomes ``u -> w'`` for the next variable ``w'``).  If the last edge into the residual is
+cut, the chain backs off to the nearest earlier node that may still enter it, down to the
+component itself, which always may; so the component reaches the residual.  Since
+ancestor sets only grow, an edge cut once could never be added later.  The result is
+acyclic by construction and, at component level, **H_c is an ancestor of R_j iff the
+FSM marks (c, j)** (checked before returning).
+
+Provenance.  Each edge carries ``paths`` (the supporting causal paths, tuples of
+signal-graph nodes from the fault node to the ARR node), ``elements`` (the bond-graph
+elements crossed between its two ends), ``faults`` (the fault candidates whose paths
+support it) and ``kind`` (``"path"`` or ``"direct"``).  Each variable node carries its
+DBG variable (``dbg_variable``), ``unit``, ``label`` and ``source`` (``"output"`` or
+``"bond"``).
+
+References
+----------
+.. [1] REFERENCES.md, section C.1 (mapping recipe from a bond graph to a Bayesian network).
+.. [2] A. K. Samantaray, K. Medjaher, B. Ould Bouamama, M. Staroswiecki,
+   G. Dauphin-Tanguy, "Diagnostic bond graphs for online fault detection and isolation",
+   *Simulation Modelling Practice and Theory* 14 (2006) 237-262 (causal paths).
+.. [3] K. Sugiyama, S. Tagawa, M. Toda, "Methods for visual understanding of hierarchical
+   system structures", *IEEE Trans. SMC* 11(2) (1981) 109-125 (layered drawing,
+   barycentre ordering).
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from os import PathLike
+from pathlib import Path
+from typing import Any
+
+import networkx as nx
+
+from bg_core.arr import ARRSet
+from bg_core.dbg import diagnostic_bond_graph
+from bg_core.exceptions import BondGraphError
+from bg_core.fsm import fault_components, fault_signature_matrix
+from prognosis.catalogue import FaultCatalogue, validate_catalogue
+from prognosis.exceptions import CatalogueError, NetworkSpecificationError
+from prognosis.network import DEFAULT_STATES, validate_structure
+
+__all__ = [
+    "propagation_dag",
+    "component_signatures",
+    "draw_propagation_dag",
+    "dag_to_frame",
+]
+
+# Node names that survive BIF/XMLBIF (the rule of prognosis.network.validate_structure).
+_NODE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*")
+_LAYER_ORDER = {"component": 0, "variable": 1, "residual": 2}
+
+
+# ---------------------------------------------------------------------------------------
+# Inputs: faults per component, variables
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class _Fault:
+    """One fault source: the signal-graph node where it enters, and its component."""
+
+    component: str
+    source: str  # parameter, known input or sensor name (a signal-graph node)
+    names: tuple[str, ...]  # catalogue fault names (or the source itself)
+    kind: str  # "parameter", "input" or "sensor"
+
+
+@dataclass(slots=True)
+class _Var:
+    label: str
+    dbg_variable: str
+    unit: str | None
+    source: str  # "output" or "bond"
+    kind: str  # effort, flow, state, input
+
+
+@dataclass(slots=True)
+class _Edge:
+    kind: str = "path"
+    paths: list[tuple[str, ...]] = field(default_factory=list)
+    elements: list[str] = field(default_factory=list)
+    faults: list[str] = field(default_factory=list)
+
+
+def _model_name(arrs: ARRSet) -> str:
+    return str(arrs.dbg.name)
+
+
+def _faults(arrs: ARRSet, catalogue: FaultCatalogue | None,
+            rows: Sequence[str]) -> list[_Fault]:
+    """The fault sources of each component, components in order."""
+    dbg = arrs.dbg
+    sensors = [s.name for s in dbg.sensors]
+    if catalogue is None:
+        comps = fault_components(arrs)
+        out = []
+        for p in dbg.parameters:
+            out.append(_Fault(comps[p], p, (p,), "parameter"))
+        for u in dbg.known_inputs:
+            # an input belongs to a component only when its expression's parameters agree
+            if u in rows and not comps[u].startswith("input:"):
+                out.append(_Fault(comps[u], u, (u,), "input"))
+        for s in sensors:
+            out.append(_Fault(f"sensor_{s}", s, (s,), "sensor"))
+        return out
+    if not isinstance(catalogue, FaultCatalogue):
+        raise CatalogueError(
+            f"propagation DAG of {_model_name(arrs)!r}: catalogue must be a FaultCatalogue "
+            f"(prognosis.catalogue.load_catalogue), found {type(catalogue).__name__}")
+    validate_catalogue(catalogue, dbg.bg.parameters, sensors)
+    grouped: dict[tuple[str, str], list[str]] = {}
+    kinds: dict[str, str] = {}
+    for f in catalogue.faults:
+        grouped.setdefault((f.component, f.target), []).append(f.name)
+        kinds[f.target] = "sensor" if f.is_sensor_fault else "parameter"
+    return [_Fault(c, t, tuple(names), kinds[t])
+            for (c, t), names in sorted(grouped.items())]
+
+
+def _outputs(arrs: ARRSet) -> dict[str, Any]:
+    return {s.name: s for s in arrs.dbg.bg.sensors.values() if not s.diagnostic}
+
+
+def _output_variables(arrs: ARRSet, names: Sequence[str]) -> dict[str, str]:
+    """The DBG bond variable each model output measures (``T_mesh -> e[gear.mesh]``).
+
+    The outputs are dualised like sensors in a diagnostic bond graph of their own; the
+    sensor relation ``y - var = 0`` names the variable (the same naming as ``arrs.dbg``,
+    which depends on the bond graph only).
+    """
+    if not names:
+        return {}
+    outs = _outputs(arrs)
+    try:
+        aux = diagnostic_bond_graph(arrs.dbg.bg, sensors=[outs[n] for n in names])
+    except BondGraphError as err:
+        raise NetworkSpecificationError(
+            f"propagation DAG of {_model_name(arrs)!r}: cannot place the outputs "
+            f"{', '.join(names)} on the bond graph ({err})") from err
+    out = {}
+    for n in names:
+        expr = aux.relation(f"{n}:sensor").expr
+        (var,) = sorted(s.name for s in expr.free_symbols if s.name != n)
+        out[n] = var
+    return out
+
+
+def _sanitise(name: str) -> str:
+    label = re.sub(r"[^A-Za-z0-9_.\-]+", "_", name).strip("_.-")
+    return label or "var"
+
+
+def _variables(arrs: ARRSet,
+               variables: Sequence[str] | Mapping[str, str] | None) -> list[_Var]:
+    dbg = arrs.dbg
+    model = _model_name(arrs)
+    outs = _outputs(arrs)
+    g_kind = {v: k for v, k in dbg.signal_graph().nodes(data="kind")}
+    dbg_vars = set(dbg.variables)
+    if variables is None:
+        wanted: list[tuple[str, str]] = [(n, n) for n in outs]
+    elif isinstance(variables, Mapping):
+        wanted = [(str(k), str(v)) for k, v in variables.items()]
+    elif isinstance(variables, str) or not isinstance(variables, Sequence):
+        raise NetworkSpecificationError(
+            f"propagation DAG of {model!r}: variables must be a sequence of names or a "
+            f"mapping label -> name, found {variables!r}")
+    else:
+        wanted = [(n if n in outs else _sanitise(n), n) for n in map(str, variables)]
+    for label, name in wanted:
+        if name not in outs and name not in dbg_vars:
+            hint = ", ".join(outs) or "none"
+            raise NetworkSpecificationError(
+                f"propagation DAG of {model!r}: unknown variable {name!r}; expected a model "
+                f"output ({hint}) or a variable of the diagnostic bond graph (such as "
+                f"{next(iter(dbg.variables), 'e[...]')!r})")
+        if not _NODE_NAME.fullmatch(label):
+            raise NetworkSpecificationError(
+                f"propagation DAG of {model!r}: variable label {label!r} is not a valid node "
+                "name (letters, digits, '_', '.' or '-')")
+    labels = [lb for lb, _ in wanted]
+    dup = [lb for lb in labels if labels.count(lb) > 1]
+    if dup:
+        raise NetworkSpecificationError(
+            f"propagation DAG of {model!r}: variable label {dup[0]!r} is given twice")
+    of_output = _output_variables(arrs, [n for _, n in wanted if n in outs])
+    units = {}
+    for s in dbg.sensors:  # a bond variable a sensor measures has the sensor's unit
+        expr = dbg.relation(f"{s.name}:sensor").expr
+        for sym in expr.free_symbols:
+            if sym.name != s.name:
+                units.setdefault(sym.name, s.unit)
+    out: list[_Var] = []
+    for label, name in wanted:
+        if name in outs:
+            var = of_output[name]
+            out.append(_Var(label, var, outs[name].unit, "output", g_kind.get(var, "")))
+        else:
+            out.append(_Var(label, name, units.get(name), "bond", g_kind.get(name, "")))
+    seen: dict[str, str] = {}
+    for v in out:
+        if v.dbg_variable in seen:
+            raise NetworkSpecificationError(
+                f"propagation DAG of {model!r}: variables {seen[v.dbg_variable]!r} and "
+                f"{v.label!r} are the same DBG variable {v.dbg_variable!r}; keep one")
+        seen[v.dbg_variable] = v.label
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# The DAG
+# ---------------------------------------------------------------------------------------
+
+
+def component_signatures(dag: nx.DiGraph) -> dict[str, frozenset[str]]:
+    """The residuals each component node is an ancestor of (its signature in the DAG).
+
+    Parameters
+    ----------
+    dag : networkx.DiGraph
+        A propagation DAG (:func:`propagation_dag`), or any graph with ``layer`` node
+        attributes.
+
+    Returns
+    -------
+    dict of str to frozenset of str
+        Component to the residual nodes reachable from it.
+
+    Examples
+    --------
+    >>> from bg_core.arr import derive_arrs
+    >>> from bg_core.examples import load_example
+    >>> dag = propagation_dag(derive_arrs(load_example("dc_motor")))
+    >>> sorted(component_signatures(dag)["magnet"])
+    ['ARR_j_a', 'ARR_j_m']
+    """
+    layer = dict(dag.nodes(data="layer"))
+    return {c: frozenset(n for n in nx.descendants(dag, c) if layer[n] == "residual")
+            for c in dag.nodes if layer[c] == "component"}
+
+
+def _segment_elements(g: nx.DiGraph, path: Sequence[str], i: int, j: int) -> list[str]:
+    out: list[str] = []
+    for a, b in itertools.pairwise(path[i:j + 1]):
+        el = g.edges[a, b].get("element")
+        if el and el not in out:
+            out.append(el)
+    return out
+
+
+def propagation_dag(
+    arrs: ARRSet,
+    catalogue: FaultCatalogue | None = None,
+    *,
+    variables: Sequence[str] | Mapping[str, str] | None = None,
+    max_paths: int = 20,
+    signature: str = "analytical",
+) -> nx.DiGraph:
+    """Build the fault-propagation DAG from the causal paths of the diagnostic bond graph.
+
+    See the module docstring for the layers, the edges and the rule that keeps the
+    graph acyclic while the component -> residual ancestor relation stays equal to the
+    component-level fault signature matrix.
+
+    Parameters
+    ----------
+    arrs : ARRSet
+        The ARRs (:func:`bg_core.arr.derive_arrs`); ``arrs.dbg`` gives the signal graph.
+    catalogue : FaultCatalogue, optional
+        The fault catalogue: its components become the component nodes and its parameter
+        and sensor faults the path sources.  Without it: every parameter of the model's
+        relations under its component tag, known inputs whose component is a tag, and
+        ``sensor_<name>`` per sensor.
+    variables : sequence of str or mapping of str to str, optional
+        The variable nodes.  Default: the model outputs (``[outputs]``), named by output
+        name.  A sequence keeps the names given: model outputs, or DBG variables
+        (``"e[gear.mesh]"``, labelled ``e_gear.mesh``); a mapping gives each a label
+        (``{"T_shaft": "e[b31]"}``).  Variables on no causal path of a marked pair are
+        left out and listed in ``dag.graph["unused_variables"]``.
+    max_paths : int
+        At most this many causal paths per (fault, ARR) pair, shortest first; pairs that
+        hit the limit are listed in ``dag.graph["truncated_pairs"]``.
+    signature : str
+        ``"analytical"`` (default) or ``"structural"``: the FSM whose marks select the
+        (fault, ARR) pairs (:func:`bg_core.fsm.fault_signature_matrix`).
+
+    Returns
+    -------
+    networkx.DiGraph
+        Nodes with ``layer`` and ``states`` (plus provenance, module docstring), edges
+        with ``kind``, ``paths``, ``elements``, ``faults``.  Graph attributes: ``model``,
+        ``signature`` (component -> marked residuals, from the FSM), ``cut_edges``,
+        ``cut_reasons``, ``skipped_pairs`` (pairs with a causal path but no analytical
+        mark), ``direct_pairs``, ``unused_variables``, ``truncated_pairs``,
+        ``max_paths``.  It passes :func:`prognosis.network.validate_structure`.
+
+    Raises
+    ------
+    CatalogueError
+        If the catalogue names a parameter or sensor the model (or the ARRs' sensor set)
+        does not have.
+    NetworkSpecificationError
+        If a variable name is unknown, a label is not a valid node name or is repeated,
+        two nodes of different layers share a name, or ``max_paths`` is not a positive
+        integer.
+
+    References
+    ----------
+    .. [1] REFERENCES.md C.1; Samantaray et al., *Simulation Modelling Practice and
+       Theory* 14 (2006) 237-262.
+
+    Examples
+    --------
+    >>> from bg_core.arr import derive_arrs
+    >>> from bg_core.examples import load_example
+    >>> arrs = derive_arrs(load_example("two_tank"))
+    >>> dag = propagation_dag(arrs, variables={"Q12": "f[v_12]"})
+    >>> sorted(dag.successors("valve12")), sorted(dag.successors("Q12"))
+    (['Q12'], ['ARR_j_1', 'ARR_j_2'])
+    >>> dag.nodes["Q12"]["dbg_variable"], dag.edges["valve12", "Q12"]["paths"][0]
+    ('f[v_12]', ('R12', 'f[v_12]', 'ARR_j_1'))
+    """
+    model = _model_name(arrs)
+    if not isinstance(max_paths, int) or isinstance(max_paths, bool) or max_paths < 1:
+        raise NetworkSpecificationError(
+            f"propagation DAG of {model!r}: max_paths must be a positive integer, found "
+            f"{max_paths!r}")
+    if signature not in ("analytical", "structural"):
+        raise NetworkSpecificationError(
+            f"propagation DAG of {model!r}: signature must be 'analytical' or "
+            f"'structural', found {signature!r}")
+    dbg = arrs.dbg
+    fsm = fault_signature_matrix(arrs, signature=signature)
+    row = {f: i for i, f in enumerate(fsm.faults)}
+    residuals = tuple(fsm.residuals)
+    faults = _faults(arrs, catalogue, fsm.faults)
+    vars_ = _variables(arrs, variables)
+    label_of = {v.dbg_variable: v.label for v in vars_}
+    g = dbg.signal_graph()
+
+    components = list(dict.fromkeys(f.component for f in faults))
+    if catalogue is not None:
+        components = list(catalogue.components)
+    marks: dict[str, set[str]] = {c: set() for c in components}
+    for f in faults:
+        if f.source in row:
+            i = row[f.source]
+            marks[f.component].update(r for j, r in enumerate(residuals) if fsm.matrix[i, j])
+
+    layer_of: dict[str, str] = {}
+    for layer, names in (("component", components), ("variable", [v.label for v in vars_]),
+                         ("residual", residuals)):
+        for n in names:
+            if not _NODE_NAME.fullmatch(n):
+                raise NetworkSpecificationError(
+                    f"propagation DAG of {model!r}: {layer} name {n!r} is not a valid node "
+                    "name (letters, digits, '_', '.' or '-')")
+            if n in layer_of:
+                raise NetworkSpecificationError(
+                    f"propagation DAG of {model!r}: {n!r} is both a {layer_of[n]} and a "
+                    f"{layer} node; rename one")
+            layer_of[n] = layer
+
+    # collect the chains: (path length, fault order, ARR order, path rank)
+    chains: list[tuple[tuple[int, int, int, int], _Fault, str, tuple[str, ...]]] = []
+    skipped: list[tuple[str, str]] = []
+    direct: list[tuple[str, str]] = []
+    truncated: list[tuple[str, str]] = []
+    for fi, f in enumerate(faults):
+        for ri, r in enumerate(residuals):
+            marked = f.source in row and bool(fsm.matrix[row[f.source], ri])
+            reach = f.source in g and nx.has_path(g, f.source, r)
+            if not marked:
+                if reach:
+                    skipped.append((f.source, r))
+                continue
+            if not reach:
+                direct.append((f.component, r))
+                continue
+            found = list(itertools.islice(nx.shortest_simple_paths(g, f.source, r),
+                                          max_paths + 1))
+            if len(found) > max_paths:
+                truncated.append((f.source, r))
+                found = found[:max_paths]
+            for k, p in enumerate(found):
+                chains.append(((len(p), fi, ri, k), f, r, tuple(p)))
+    chains.sort(key=lambda item: item[0])
+
+    dag = nx.DiGraph()
+    for c in components:
+        dag.add_node(c)
+    edges: dict[tuple[str, str], _Edge] = {}
+    cut_reasons: dict[tuple[str, str], str] = {}
+
+    def refusal(graph: nx.DiGraph, u: str, w: str) -> str | None:
+        if graph.has_edge(u, w):
+            return None
+        if u == w or (w in graph and u in graph and nx.has_path(graph, w, u)):
+            return "cycle"
+        ups = {u} | (nx.ancestors(graph, u) if u in graph else set())
+        downs = {w} | (nx.descendants(graph, w) if w in graph else set())
+        comps = [a for a in ups if layer_of[a] == "component"]
+        ress = [q for q in downs if layer_of[q] == "residual"]
+        if any(q not in marks[a] for a in comps for q in ress):
+            return "fsm"
+        return None
+
+    def support(u: str, w: str, kind: str, path: tuple[str, ...] | None, i: int, j: int,
+                fault: str) -> None:
+        e = edges.setdefault((u, w), _Edge(kind=kind))
+        if path is not None:
+            if path not in e.paths:
+                e.paths.append(path)
+            for el in _segment_elements(g, path, i, j):
+                if el not in e.elements:
+                    e.elements.append(el)
+        if fault not in e.faults:
+            e.faults.append(fault)
+
+    for _, f, r, path in chains:
+        steps = [(label_of[n], i) for i, n in enumerate(path) if n in label_of]
+        trial = dag.copy()
+        kept: list[tuple[str, int]] = [(f.component, 0)]
+        for v, i in steps:
+            cur = kept[-1][0]
+            why = refusal(trial, cur, v)
+            if why is None:
+                trial.add_edge(cur, v)
+                kept.append((v, i))
+            else:
+                cut_reasons.setdefault((cur, v), why)
+        while True:
+            cur = kept[-1][0]
+            why = refusal(trial, cur, r)
+            if why is None:
+                break
+            cut_reasons.setdefault((cur, r), why)
+            gone, _ = kept.pop()  # back off: the component itself may always enter r
+            prev = kept[-1][0]
+            if not dag.has_edge(prev, gone):
+                trial.remove_edge(prev, gone)
+                if trial.degree(gone) == 0:
+                    trial.remove_node(gone)
+        trial.add_edge(kept[-1][0], r)
+        dag = trial
+        ends = [*kept, (r, len(path) - 1)]
+        for (u, i), (w, j) in itertools.pairwise(ends):
+            support(u, w, "path", path, i, j, f.source)
+    for c, r in direct:
+        if not dag.has_edge(c, r):
+            dag.add_edge(c, r)
+            support(c, r, "direct", None, 0, 0, "")
+        edges[(c, r)].faults[:] = [x for x in edges[(c, r)].faults if x]
+
+    # the ancestor relation must be the component-level FSM, by construction
+    got = component_signatures(_with_layers(dag, layer_of))
+    for c in components:
+        if set(got.get(c, ())) != marks[c]:  # pragma: no cover - guarded by refusal()
+            raise NetworkSpecificationError(
+                f"propagation DAG of {model!r}: component {c!r} reaches "
+                f"{sorted(got.get(c, ()))}, but the FSM marks {sorted(marks[c])}")
+
+    out = nx.DiGraph()
+    faults_of = {c: [f for f in faults if f.component == c] for c in components}
+    for c in components:
+        fs = faults_of[c]
+        out.add_node(c, layer="component", states=DEFAULT_STATES["component"],
+                     faults=tuple(n for f in fs for n in f.names),
+                     targets=tuple(f.source for f in fs),
+                     kind="sensor" if fs and all(f.kind == "sensor" for f in fs)
+                     else "component")
+    used = [v for v in vars_ if v.label in dag]
+    for v in used:
+        out.add_node(v.label, layer="variable", states=DEFAULT_STATES["variable"],
+                     label=v.label, dbg_variable=v.dbg_variable, unit=v.unit,
+                     source=v.source, kind=v.kind)
+    for r in residuals:
+        rel = dbg.residuals[r]
+        out.add_node(r, layer="residual", states=DEFAULT_STATES["residual"],
+                     relation=rel, element=dbg.relation(rel).owner)
+    for (u, w), e in sorted(edges.items(), key=lambda kv: (
+            _LAYER_ORDER[layer_of[kv[0][0]]], kv[0])):
+        if not dag.has_edge(u, w):
+            continue
+        out.add_edge(u, w, kind=e.kind, paths=tuple(e.paths), elements=tuple(e.elements),
+                     faults=tuple(e.faults), n_paths=len(e.paths))
+    out.graph.update(
+        model=model,
+        signature={c: tuple(r for r in residuals if r in marks[c]) for c in components},
+        cut_edges=tuple(cut_reasons),
+        cut_reasons=dict(cut_reasons),
+        skipped_pairs=tuple(skipped),
+        direct_pairs=tuple(direct),
+        unused_variables=tuple(v.label for v in vars_ if v.label not in dag),
+        truncated_pairs=tuple(truncated),
+        max_paths=max_paths,
+    )
+    validate_structure(out)
+    return out
+
+
+def _with_layers(dag: nx.DiGraph, layer_of: Mapping[str, str]) -> nx.DiGraph:
+    g = nx.DiGraph()
+    for n in dag.nodes:
+        g.add_node(n, layer=layer_of[n])
+    g.add_edges_from(dag.edges)
+    return g
+
+
+# ---------------------------------------------------------------------------------------
+# Tables and drawing
+# ---------------------------------------------------------------------------------------
+
+
+def dag_to_frame(dag: nx.DiGraph) -> Any:
+    """The edges of a propagation DAG as a table, for reports.
+
+    Parameters
+    ----------
+    dag : networkx.DiGraph
+        A propagation DAG (:func:`propagation_dag`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per edge, in layer order: ``source``, ``target``, ``source_layer``,
+        ``target_layer``, ``kind``, ``n_paths`` (supporting causal paths), ``faults`` and
+        ``elements`` (comma-separated).
+
+    Examples
+    --------
+    >>> from bg_core.arr import derive_arrs
+    >>> from bg_core.examples import load_example
+    >>> dag = propagation_dag(derive_arrs(load_example("dc_motor")))
+    >>> dag_to_frame(dag).iloc[0].to_dict()  # doctest: +NORMALIZE_WHITESPACE
+    {'source': 'armature', 'target': 'ARR_j_a', 'source_layer': 'component',
+     'target_layer': 'residual', 'kind': 'path', 'n_paths': 2, 'faults': 'Ra, La',
+     'elements': 'R_a, j_a, L_a'}
+    """
+    import pandas as pd
+
+    rank = {n: (_LAYER_ORDER.get(str(a), 9), i)
+            for i, (n, a) in enumerate(dag.nodes(data="layer"))}
+    rows = []
+    for u, w, a in sorted(dag.edges(data=True), key=lambda e: (rank[e[0]], rank[e[1]])):
+        rows.append({
+            "source": u, "target": w,
+            "source_layer": dag.nodes[u].get("layer"), "target_layer": dag.nodes[w].get("layer"),
+            "kind": a.get("kind", "path"), "n_paths": len(a.get("paths", ())),
+            "faults": ", ".join(a.get("faults", ())),
+            "elements": ", ".join(a.get("elements", ())),
+        })
+    columns = ["source", "target", "source_layer", "target_layer", "kind", "n_paths",
+               "faults", "elements"]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def _columns(dag: nx.DiGraph) -> dict[str, int]:
+    """Column of each node: components 0, variables by depth, residuals last."""
+    layer = dict(dag.nodes(data="layer"))
+    col: dict[str, int] = {}
+    for n in nx.topological_sort(dag):
+        if layer[n] == "component":
+            col[n] = 0
+        elif layer[n] == "variable":
+            col[n] = 1 + max((col[p] for p in dag.predecessors(n)), default=0)
+    last = 1 + max((c for n, c in col.items() if layer[n] == "variable"), default=0)
+    for n in dag.nodes:
+        if layer[n] == "residual":
+            col[n] = last
+    return col
+
+
+def _order(dag: nx.DiGraph, col: Mapping[str, int], sweeps: int = 6) -> dict[str, float]:
+    """Row of each node: barycentre sweeps from the input order (Sugiyama et al.)."""
+    ncol = max(col.values()) + 1
+    cols: list[list[str]] = [[n for n in dag.nodes if col[n] == k] for k in range(ncol)]
+    pos = {n: float(i) for c in cols for i, n in enumerate(c)}
+    und = dag.to_undirected(as_view=True)
+
+    def sweep(order: range) -> None:
+        for k in order:
+            def bary(n: str, k: int = k) -> tuple[float, float]:
+                nb = [pos[m] for m in und.neighbors(n) if col[m] != k]
+                return (sum(nb) / len(nb) if nb else pos[n], pos[n])
+            cols[k].sort(key=bary)
+            for i, n in enumerate(cols[k]):
+                pos[n] = float(i)
+
+    for _ in range(sweeps):
+        sweep(range(1, ncol))
+        sweep(range(ncol - 2, -1, -1))
+    row = {n: (len(c) - 1) / 2.0 - i for c in cols for i, n in enumerate(c)}
+    # Stagger successive variable columns up and down, so that a chain of variables
+    # (one per column) does not lie on one line hidden behind its own boxes.
+    if ncol > 3:
+        for k in range(1, ncol - 1):
+            for n in cols[k]:
+                row[n] += 0.75 if k % 2 else -0.75
+    return row
+
+
+_FILL = {"component": "#f6c6a8", "variable": "#b9d7f0", "residual": "#c5e8b7"}
+_EDGE = {"component": "#c0622d", "variable": "#2f6fa7", "residual": "#3c8a2e"}
+
+
+def draw_propagation_dag(
+    dag: nx.DiGraph,
+    path: str | PathLike[str],
+    *,
+    posterior: Mapping[str, float] | None = None,
+    title: str | None = None,
+) -> Path:
+    """Draw a propagation DAG in layers: components left, variables middle, residuals right.
+
+    Columns follow the layers (variables by their depth in the DAG), rows are ordered by
+    barycentre sweeps to limit crossings; nodes are coloured by layer, or, with
+    ``posterior``, by probability (white to red) with the value printed.
+
+    Parameters
+    ----------
+    dag : networkx.DiGraph
+        A propagation DAG (:func:`propagation_dag`) or any DAG whose nodes carry
+        ``layer``.
+    path : str or path-like
+        Output file; the format follows the suffix (``.png``, ``.svg``, ``.pdf``).
+    posterior : mapping of str to float, optional
+        Node to a probability in [0, 1] (``P(faulty)`` for a component, ``P(alarm)`` for a
+        residual, ``P(abnormal)`` for a variable).
+    title : str, optional
+        Figure title (default: ``Fault propagation: <model>``).
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+
+    Raises
+    ------
+    NetworkSpecificationError
+        If the graph is not a layered DAG, ``posterior`` names an unknown node or a value
+        outside [0, 1], or the suffix is not a format matplotlib writes.
+    ImportError
+        If matplotlib is not installed.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from bg_core.arr import derive_arrs
+    >>> from bg_core.examples import load_example
+    >>> dag = propagation_dag(derive_arrs(load_example("dc_motor")))
+    >>> out = draw_propagation_dag(dag, pathlib.Path(tempfile.mkdtemp()) / "dag.png",
+    ...                            posterior={"magnet": 0.8})
+    >>> out.stat().st_size > 0
+    True
+    """
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        from matplotlib.patches import FancyArrowPatch, Patch
+    except ImportError as err:  # pragma: no cover
+        raise ImportError("draw_propagation_dag needs matplotlib (pip install matplotlib)") \
+            from err
+    from matplotlib import colormaps
+
+    out = Path(path)
+    layer = dict(dag.nodes(data="layer"))
+    bad = [n for n, a in layer.items() if a not in _FILL]
+    if bad or not nx.is_directed_acyclic_graph(dag) or not dag.number_of_nodes():
+        raise NetworkSpecificationError(
+            f"draw_propagation_dag: expected a non-empty DAG whose nodes have a layer in "
+            f"{tuple(_FILL)}, found {'node ' + repr(bad[0]) if bad else 'a cyclic or empty graph'}")
+    post = dict(posterior or {})
+    for n, p in post.items():
+        if n not in dag:
+            raise NetworkSpecificationError(f"draw_propagation_dag: posterior names unknown "
+                                            f"node {n!r}")
+        if not isinstance(p, int | float) or not 0.0 <= float(p) <= 1.0:
+            raise NetworkSpecificationError(
+                f"draw_propagation_dag: posterior of {n!r} must be a probability in [0, 1], "
+                f"found {p!r}")
+    fmt = out.suffix.lstrip(".").lower()
+    fig = Figure()
+    canvas = FigureCanvasAgg(fig)
+    if fmt not in canvas.get_supported_filetypes():
+        raise NetworkSpecificationError(
+            f"draw_propagation_dag: cannot write {out.name!r}; expected a suffix among "
+            f"{', '.join(sorted(canvas.get_supported_filetypes()))}")
+
+    col = _columns(dag)
+    row = _order(dag, col)
+    ncol = max(col.values()) + 1
+    tallest = max(sum(1 for n in dag if col[n] == k) for k in range(ncol))
+    dx, dy = 2.7, 0.62
+    width, height = 2.4 + dx * (ncol - 1) + 2.0, 1.6 + dy * tallest
+    fig.set_size_inches(width, height)
+    ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
+    ax.set_xlim(-1.4, dx * (ncol - 1) + 1.4)
+    half = dy * tallest / 2.0
+    ax.set_ylim(-half - 0.75, half + 0.85)
+    ax.set_axis_off()
+    xy = {n: (dx * col[n], dy * row[n]) for n in dag}
+    cmap = colormaps["Reds"]
+
+    labels = {}
+    for n in dag:
+        text = str(n)
+        if layer[n] == "variable" and dag.nodes[n].get("unit"):
+            text += f" [{dag.nodes[n]['unit']}]"
+        if n in post:
+            text += f"\nP={float(post[n]):.2f}"
+        fill = cmap(0.1 + 0.75 * float(post[n])) if n in post else _FILL[layer[n]]
+        labels[n] = ax.text(
+            *xy[n], text, ha="center", va="center", fontsize=8.5, zorder=3,
+            color="white" if n in post and float(post[n]) > 0.6 else "black",
+            bbox={"boxstyle": "round,pad=0.35", "facecolor": fill,
+                  "edgecolor": _EDGE[layer[n]], "linewidth": 1.2})
+    palette = [*colormaps["tab10"].colors, *colormaps["Dark2"].colors]  # saturated only
+    comps = [n for n in dag if layer[n] == "component"]
+    colour = {c: palette[i % len(palette)] for i, c in enumerate(comps)}
+    for u, w, a in dag.edges(data=True):
+        span = col[w] - col[u]
+        rad = 0.0 if span <= 1 else 0.06 * (1 if row[w] >= row[u] else -1)
+        c = colour.get(u, _EDGE["variable"])
+        arrow = FancyArrowPatch(
+            xy[u], xy[w], patchA=labels[u].get_bbox_patch(), patchB=labels[w].get_bbox_patch(),
+            arrowstyle="-|>", mutation_scale=9, linewidth=0.6 + 0.25 * min(len(a.get("paths",
+                                                                                   ())), 6),
+            color=c, alpha=0.55 if a.get("kind") == "direct" or span > 1 else 0.8,
+            linestyle="--" if a.get("kind") == "direct" else "-",
+            connectionstyle=f"arc3,rad={rad}", zorder=1, shrinkA=1, shrinkB=1)
+        ax.add_patch(arrow)
+    for k, name in ((0, "components"), (max(col.values()), "residuals")):
+        ax.text(dx * k, half + 0.45, name, ha="center", fontsize=10, weight="bold",
+                color=_EDGE["component" if k == 0 else "residual"])
+    if ncol > 2:
+        ax.text(dx * (ncol - 1) / 2.0, half + 0.45, "variables", ha="center", fontsize=10,
+                weight="bold", color=_EDGE["variable"])
+    ax.set_title(title if title is not None
+                 else f"Fault propagation: {dag.graph.get('model', '')}".rstrip(": "),
+                 y=1.0, pad=-16, fontsize=11)
+    handles = [Patch(facecolor=_FILL[k], edgecolor=_EDGE[k], label=k) for k in _FILL]
+    if post:
+        handles.append(Patch(facecolor=cmap(0.8), edgecolor="black", label="posterior"))
+    ax.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8,
+              frameon=False, bbox_to_anchor=(0.5, 0.0))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, format=fmt, dpi=130)
+    return out
