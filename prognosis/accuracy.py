@@ -332,7 +332,11 @@ def _alarms(frame: pd.DataFrame, net: PrognosisNetwork) -> np.ndarray:
                 f"results: no column '{column}' for residual node '{residual}' of network "
                 f"'{net.name}'; expected one boolean alarm column per residual node"
             )
-        for i, value in enumerate(frame[column].tolist()):
+        series = frame[column]
+        if series.dtype == bool:
+            out[:, j] = series.to_numpy()
+            continue
+        for i, value in enumerate(series.tolist()):
             if isinstance(value, bool | np.bool_):
                 out[i, j] = bool(value)
             elif isinstance(value, int | float | np.integer | np.floating) and value in (0, 1):
@@ -410,12 +414,13 @@ def _signatures(net: PrognosisNetwork, fsm: FaultSignatureMatrix | None) -> tupl
 # ---------------------------------------------------------------------------------------
 
 
-def _topk_credit(p: np.ndarray, truth: int, k: int) -> float:
-    """Expected top-k hit of ``truth`` when ties in ``p`` are broken uniformly."""
-    pt = p[truth]
-    greater = int(np.sum(p > pt + TIE_TOLERANCE))
-    tied = int(np.sum(np.abs(p - pt) <= TIE_TOLERANCE))
-    return float(min(1.0, max(0.0, (k - greater) / tied)))
+def _topk_credit(greater: np.ndarray, tied: np.ndarray, k: int) -> np.ndarray:
+    """Expected top-k hit when ``greater`` rank above the truth and ``tied`` tie with it.
+
+    A tie is broken uniformly at random: the truth's rank is uniform on
+    ``greater + 1 .. greater + tied``.
+    """
+    return np.clip((k - greater) / tied, 0.0, 1.0)
 
 
 def _fsm_candidates(sig: np.ndarray, pattern: np.ndarray) -> tuple[np.ndarray, str]:
@@ -598,52 +603,59 @@ def evaluate_accuracy(
     faulty = ~nominal
     truth_kind = np.where(nominal, "nominal", np.where(single, "single", "double"))
 
-    # Posteriors, one query per distinct alarm pattern
+    # Posteriors: diagnose_batch on the distinct alarm patterns, mapped back to the rows
+    unique, inverse = np.unique(alarms, axis=0, return_inverse=True)
+    inverse = np.asarray(inverse).ravel()
     log = pd.DataFrame(
-        {r: np.where(alarms[:, j], "1", "0") for j, r in enumerate(residuals)},
-        index=pd.RangeIndex(n),
+        {r: np.where(unique[:, j], "1", "0") for j, r in enumerate(residuals)},
+        index=pd.RangeIndex(len(unique)),
     )
     post = diagnose_batch(net, log, engine=engine, id_columns=(), targets=list(components))
-    p = np.zeros((n, m), dtype=float)
+    p_unique = np.zeros((len(unique), m), dtype=float)
     for j, c in enumerate(components):
         names = [k for k in post.columns if k == c or str(k).startswith(f"{c}=")]
-        p[:, j] = post[names].to_numpy(dtype=float).sum(axis=1)
-    p = np.clip(p, 0.0, 1.0)
+        p_unique[:, j] = post[names].to_numpy(dtype=float).sum(axis=1)
+    p = np.clip(p_unique, 0.0, 1.0)[inverse]
     detected = alarms.any(axis=1)
-    patterns = ["".join("1" if a else "0" for a in row) for row in alarms]
+    text_unique = ["".join("1" if a else "0" for a in row) for row in unique]
+    patterns = [text_unique[k] for k in inverse]
 
-    # Isolation scores per single-fault row
+    # FSM candidates per distinct pattern
+    found = [_fsm_candidates(sig, row) for row in unique]
+    cand = np.array([c for c, _ in found], dtype=bool).reshape(len(unique), m)[inverse]
+    how_unique = [h for _, h in found]
+    names_unique = [
+        ", ".join(c for c, x in zip(components, row, strict=True) if x) for row, _ in found
+    ]
+    fsm_match = [how_unique[k] for k in inverse]
+    fsm_text = [names_unique[k] for k in inverse]
+
+    # Isolation scores of the single-fault rows
     nan = np.full(n, np.nan)
-    top1, top2, rank = nan.copy(), nan.copy(), nan.copy()
-    p_truth = nan.copy()
+    top1, top2, rank, p_truth = nan.copy(), nan.copy(), nan.copy(), nan.copy()
     fsm_top1, fsm_top2, best_top1, best_top2 = nan.copy(), nan.copy(), nan.copy(), nan.copy()
-    class_size = np.full(n, -1, dtype=int)
-    fsm_match: list[str] = []
-    fsm_text: list[str] = []
-    cache: dict[str, tuple[np.ndarray, str]] = {}
-    for i in range(n):
-        if patterns[i] not in cache:
-            cache[patterns[i]] = _fsm_candidates(sig, alarms[i])
-        cand, how = cache[patterns[i]]
-        fsm_match.append(how)
-        fsm_text.append(", ".join(c for c, x in zip(components, cand, strict=True) if x))
-        if not single[i]:
-            continue
-        t = int(np.flatnonzero(y[i])[0])
-        p_truth[i] = p[i, t]
-        top1[i] = _topk_credit(p[i], t, 1)
-        top2[i] = _topk_credit(p[i], t, 2)
-        greater = int(np.sum(p[i] > p[i, t] + TIE_TOLERANCE))
-        tied = int(np.sum(np.abs(p[i] - p[i, t]) <= TIE_TOLERANCE))
-        rank[i] = greater + (tied + 1) / 2
-        size = int(cand.sum())
-        fsm_top1[i] = 1.0 / size if cand[t] else 0.0
-        fsm_top2[i] = min(1.0, 2.0 / size) if cand[t] else 0.0
-        k = int((sig == sig[t]).all(axis=1).sum())
-        class_size[i] = k
-        best_top1[i] = 1.0 / k
-        best_top2[i] = min(1.0, 2.0 / k)
-    predicted = [components[int(np.argmax(row))] for row in p]
+    class_size = np.zeros(n, dtype=int)
+    same_class = (sig[:, None, :] == sig[None, :, :]).all(axis=2).sum(axis=1)
+    rows = np.flatnonzero(single)
+    if rows.size:
+        t = np.argmax(y[rows], axis=1)
+        pr = p[rows]
+        pt = pr[np.arange(rows.size), t]
+        greater = (pr > pt[:, None] + TIE_TOLERANCE).sum(axis=1)
+        tied = (np.abs(pr - pt[:, None]) <= TIE_TOLERANCE).sum(axis=1)
+        p_truth[rows] = pt
+        top1[rows] = _topk_credit(greater, tied, 1)
+        top2[rows] = _topk_credit(greater, tied, 2)
+        rank[rows] = greater + (tied + 1) / 2
+        hit = cand[rows, t]
+        size = np.maximum(cand[rows].sum(axis=1), 1)
+        fsm_top1[rows] = np.where(hit, 1.0 / size, 0.0)
+        fsm_top2[rows] = np.where(hit, np.minimum(1.0, 2.0 / size), 0.0)
+        k = same_class[t]
+        class_size[rows] = k
+        best_top1[rows] = 1.0 / k
+        best_top2[rows] = np.minimum(1.0, 2.0 / k)
+    predicted = [components[j] for j in np.argmax(p, axis=1).tolist()]
 
     det_single = single & detected
 
@@ -717,7 +729,7 @@ def evaluate_accuracy(
             "fsm_candidates": fsm_text,
             "fsm_top1": fsm_top1,
             "fsm_top2": fsm_top2,
-            "class_size": np.where(class_size > 0, class_size, 0),
+            "class_size": class_size,
             "best_top1": best_top1,
             "best_top2": best_top2,
             **{f"P:{c}": p[:, j] for j, c in enumerate(components)},
@@ -734,7 +746,7 @@ def evaluate_accuracy(
         "n_single": int(single.sum()),
         "n_double": int((n_true >= 2).sum()),
         "n_detected_single": int(det_single.sum()),
-        "n_patterns": len(cache),
+        "n_patterns": len(unique),
         "top1": over(top1, single),
         "top2": over(top2, single),
         "top1_all": over(top1, single, all_rows=True),
@@ -743,7 +755,7 @@ def evaluate_accuracy(
         "fsm_top2": over(fsm_top2, single),
         "fsm_top1_all": over(fsm_top1, single, all_rows=True),
         "fsm_top2_all": over(fsm_top2, single, all_rows=True),
-        "fsm_exact_rate": _mean(np.array([fsm_match[i] == "exact" for i in range(n)])[det_single]),
+        "fsm_exact_rate": _mean(np.array([h == "exact" for h in fsm_match])[det_single]),
         "best_top1": over(best_top1, single),
         "best_top2": over(best_top2, single),
         "best_top1_all": over(best_top1, single, all_rows=True),
@@ -755,7 +767,7 @@ def evaluate_accuracy(
         "ece": ece,
         "threshold": float(threshold),
     }
-    logger.debug("evaluate_accuracy: %d scenarios, %d patterns", n, len(cache))
+    logger.debug("evaluate_accuracy: %d scenarios, %d patterns", n, len(unique))
     return AccuracyReport(
         summary=summary,
         confusion=confusion,
@@ -832,6 +844,10 @@ def plot_accuracy(report: AccuracyReport, out_dir: str | os.PathLike[str]) -> di
     return paths
 
 
+def _fmt_rate(value: float) -> str:
+    return "n/a" if math.isnan(float(value)) else f"{float(value):.2f}"
+
+
 def _save(fig: Any, path: Path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
@@ -860,7 +876,17 @@ def _plot_confusion(report: AccuracyReport, path: Path, figure: Any) -> Path:
         for j in range(4):
             rate = rates[i, j]
             text = f"{int(counts[i, j])}" + ("" if math.isnan(rate) else f"\n{rate:.0%}")
-            ax.text(j, i, text, ha="center", va="center", fontsize=8, linespacing=0.95)
+            dark = not math.isnan(good[i, j]) and (good[i, j] < 0.2 or good[i, j] > 0.8)
+            ax.text(
+                j,
+                i,
+                text,
+                ha="center",
+                va="center",
+                fontsize=8,
+                linespacing=0.95,
+                color="white" if dark else "black",
+            )
     ax.set_xticks(
         range(4),
         labels=[
@@ -873,7 +899,7 @@ def _plot_confusion(report: AccuracyReport, path: Path, figure: Any) -> Path:
     )
     ax.xaxis.tick_top()
     ylabels = [
-        f"{comp}  P={_fmt(c.loc[comp, 'precision'])} R={_fmt(c.loc[comp, 'recall'])}"
+        f"{comp}  P={_fmt_rate(c.loc[comp, 'precision'])} R={_fmt_rate(c.loc[comp, 'recall'])}"
         for comp in comps
     ]
     ax.set_yticks(range(len(comps)), labels=ylabels, fontsize=8)
@@ -968,7 +994,7 @@ def _plot_isolation(report: AccuracyReport, path: Path, figure: Any) -> Path:
     for ax, k in zip(axes, (1, 2), strict=True):
         for m, (label, prefix, colour) in enumerate(methods):
             values = column(f"{prefix}{k}")
-            ax.bar(
+            bars = ax.bar(
                 xs + (m - 1) * bar_w,
                 np.nan_to_num(values),
                 width=bar_w,
@@ -977,7 +1003,15 @@ def _plot_isolation(report: AccuracyReport, path: Path, figure: Any) -> Path:
                 edgecolor="white",
                 linewidth=0.5,
             )
-        ax.set_ylim(0, 1.05)
+            ax.bar_label(
+                bars,
+                labels=["n/a" if math.isnan(v) else f"{v:.2f}" for v in values],
+                fontsize=5.5 if len(groups) > 7 else 6.5,
+                padding=1,
+                rotation=90 if len(groups) > 7 else 0,
+            )
+        ax.set_ylim(0, 1.18)
+        ax.set_yticks(np.linspace(0, 1, 6))
         ax.set_ylabel(f"top-{k} accuracy")
         ax.axvline(len(groups) - 1.5, color="0.3", linewidth=0.8, linestyle=":")
         ax.grid(axis="y", alpha=0.3)
@@ -993,5 +1027,9 @@ def _plot_isolation(report: AccuracyReport, path: Path, figure: Any) -> Path:
     axes[0].legend(
         ncols=3, fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False
     )
-    fig.suptitle("Isolation accuracy on detected single-fault scenarios", fontsize=10)
+    fig.suptitle(
+        "Isolation accuracy on detected single-fault scenarios "
+        "(best achievable: isolability-class bound 1/k, 2/k)",
+        fontsize=10,
+    )
     return _save(fig, path)
