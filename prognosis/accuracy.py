@@ -530,7 +530,9 @@ def evaluate_accuracy(
 
     Best achievable: the truth's isolability class (components with the same signature)
     of size ``k`` gives at best ``1/k`` top-1 and ``min(1, 2/k)`` top-2 to a method that
-    only knows the binary signatures.  It bounds structural isolation, not the network:
+    only knows the binary signatures; a component whose signature is all zero is in no
+    class (size 0) and scores 0, since its alarms are noise.  It bounds structural
+    isolation, not the network:
     when the campaign's fault mix or the alarm statistics differ within a class, a
     posterior can beat it.
 
@@ -635,7 +637,10 @@ def evaluate_accuracy(
     top1, top2, rank, p_truth = nan.copy(), nan.copy(), nan.copy(), nan.copy()
     fsm_top1, fsm_top2, best_top1, best_top2 = nan.copy(), nan.copy(), nan.copy(), nan.copy()
     class_size = np.zeros(n, dtype=int)
+    # Isolability class sizes; a structurally undetectable component (all-zero row) is in
+    # no class (as in FaultSignatureMatrix.classes): size 0, best achievable 0.
     same_class = (sig[:, None, :] == sig[None, :, :]).all(axis=2).sum(axis=1)
+    same_class = np.where(sig.any(axis=1), same_class, 0)
     rows = np.flatnonzero(single)
     if rows.size:
         t = np.argmax(y[rows], axis=1)
@@ -653,8 +658,8 @@ def evaluate_accuracy(
         fsm_top2[rows] = np.where(hit, np.minimum(1.0, 2.0 / size), 0.0)
         k = same_class[t]
         class_size[rows] = k
-        best_top1[rows] = 1.0 / k
-        best_top2[rows] = np.minimum(1.0, 2.0 / k)
+        best_top1[rows] = np.where(k > 0, 1.0 / np.maximum(k, 1), 0.0)
+        best_top2[rows] = np.where(k > 0, np.minimum(1.0, 2.0 / np.maximum(k, 1)), 0.0)
     predicted = [components[j] for j in np.argmax(p, axis=1).tolist()]
 
     det_single = single & detected
@@ -703,7 +708,7 @@ def evaluate_accuracy(
                 "fsm_top2": over(fsm_top2, mine),
                 "best_top1": over(best_top1, mine),
                 "best_top2": over(best_top2, mine),
-                "class_size": int((sig == sig[j]).all(axis=1).sum()),
+                "class_size": int(same_class[j]),
                 "signature": "".join("1" if x else "0" for x in sig[j]),
                 "brier": float(np.mean(sq[:, j])),
             }

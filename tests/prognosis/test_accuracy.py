@@ -307,6 +307,23 @@ def test_fsm_baseline_hand_worked():
     assert report.per_component.loc["A", "signature"] == "110"
 
 
+def test_structurally_undetectable_component_has_no_class():
+    """A component that moves no residual: class size 0, best achievable 0 on noise alarms."""
+    net = noisy_or_network(
+        {"A": 0.05, "B": 0.05, "D": 0.05},
+        {"R1": {"A": 0.9}, "R2": {"B": 0.9}},
+        leak=0.05,
+    )
+    truths = [("D", None), ("A", None)]
+    alarms = np.array([[1, 0], [1, 0]], dtype=bool)
+    report = evaluate_accuracy(net, results_frame(net, truths, alarms))
+    assert report.per_component.loc["D", "signature"] == "00"
+    assert report.per_component.loc["D", "class_size"] == 0
+    assert report.per_scenario["best_top1"].tolist() == [0.0, 1.0]
+    assert report.per_scenario["fsm_top1"].tolist() == [0.0, 1.0]
+    assert report.summary["best_top1"] == 0.5
+
+
 # ---------------------------------------------------------------------------------------
 # calibration (property test)
 # ---------------------------------------------------------------------------------------
