@@ -59,12 +59,25 @@ logger = logging.getLogger(__name__)
 _MAX_ROWS = 60
 #: Example alarm patterns chosen by default, at most.
 _MAX_EXAMPLES = 12
+#: Characters of an ARR expression shown in the page (the CSV has all of it).
+_MAX_EXPRESSION = 240
 #: Paths listed per example.
 _TOP_PATHS = 5
 #: Residual peaks below this are drawn at this value on the log axis.
 _PEAK_FLOOR = 1e-3
 #: Group the residual distributions by component when there are more faults than this.
 _MAX_FAULT_GROUPS = 16
+
+#: Headline accuracy figures of the summary, with their labels.
+_ACCURACY_LABELS = {
+    "top1": "top-1 isolation (network, detected single faults)",
+    "top2": "top-2 isolation (network)",
+    "fsm_top1": "top-1 isolation (FSM only)",
+    "best_top1": "top-1 bound (isolability classes)",
+    "false_alarm_rate": "false-alarm rate (nominal scenarios with an alarm)",
+    "missed_detection_rate": "missed-detection rate (faulty scenarios without alarm)",
+    "brier": "Brier score",
+}
 
 _DPI = 110
 _STYLE: dict[str, Any] = {
@@ -111,6 +124,7 @@ class _Table:
     csv: str  # file name under tables/
     caption: str
     max_rows: int = _MAX_ROWS
+    shown: pd.DataFrame | None = None  # what the page shows, when not ``frame`` itself
 
 
 @dataclass(frozen=True)
@@ -151,9 +165,9 @@ class _Builder:
         return sec
 
     def table(self, sec: _Section, frame: pd.DataFrame, csv: str, caption: str,
-              max_rows: int = _MAX_ROWS) -> None:
+              max_rows: int = _MAX_ROWS, shown: pd.DataFrame | None = None) -> None:
         frame.to_csv(self.tables / csv, index=False)
-        sec.items.append(_Table(frame, csv, caption, max_rows))
+        sec.items.append(_Table(frame, csv, caption, max_rows, shown))
 
     def figure(self, sec: _Section, file: str, caption: str) -> None:
         if (self.figures / file).is_file():
@@ -348,7 +362,7 @@ def detection_table(network: PrognosisNetwork) -> pd.DataFrame:
     """Detection probabilities ``P(R = 1 | c faulty, every other component ok)``.
 
     The variables in between are summed out (an exact query per component).  The row
-    ``"(none)"`` gives the false-alarm probabilities with every component ok.
+    ``"none faulty"`` gives the false-alarm probabilities with every component ok.
 
     Parameters
     ----------
@@ -371,7 +385,7 @@ def detection_table(network: PrognosisNetwork) -> pd.DataFrame:
     >>> from prognosis.report import _demo_inputs
     >>> t = detection_table(_demo_inputs()["network"])
     >>> list(t.columns), list(t["component"])
-    (['component', 'R1', 'R2'], ['(none)', 'rotor', 'stator'])
+    (['component', 'R1', 'R2'], ['none faulty', 'rotor', 'stator'])
     """
     from prognosis.inference import diagnose
 
@@ -382,7 +396,7 @@ def detection_table(network: PrognosisNetwork) -> pd.DataFrame:
         evidence = {c: _abnormal(network, c) if c == faulty else NOMINAL_STATES["component"]
                     for c in components}
         d = diagnose(network, evidence, targets=residuals, explanation="none")
-        row: dict[str, Any] = {"component": "(none)" if faulty is None else faulty}
+        row: dict[str, Any] = {"component": "none faulty" if faulty is None else faulty}
         for r in residuals:
             row[r] = d.probability(r, _abnormal(network, r))
         rows.append(row)
@@ -595,10 +609,9 @@ def _fill_summary(
                 ("largest false-alarm probability",
                  f"{nominal.max():.3g} ({nominal.idxmax()})")
             )
-    for key in ("top1", "top2", "fsm_top1", "false_alarm_rate", "missed_detection_rate",
-                "brier"):
+    for key, label in _ACCURACY_LABELS.items():
         if key in acc:
-            items.append((key, _fmt(acc[key])))
+            items.append((label, _fmt(acc[key])))
     sec.items.append(_KeyValues(tuple(items)))
     if len(failed):
         counts = failed["status"].astype("string").value_counts()
@@ -642,7 +655,11 @@ def _arr_section(b: _Builder, arrs: Any) -> None:
         f"{len(frame)} ARRs; D(x) is dx/dt and Int(x) the integral of x. A residual alarms "
         "when |r| exceeds its threshold."
     ))
-    b.table(sec, frame, "arrs.csv", "ARRs")
+    shown = frame.copy()
+    shown["expression"] = [_shorten(t, _MAX_EXPRESSION) for t in frame["expression"]]
+    b.table(sec, frame, "arrs.csv",
+            f"ARRs (expressions longer than {_MAX_EXPRESSION} characters are cut here; "
+            "arrs.csv has them in full)", shown=shown)
 
 
 def _fsm_section(b: _Builder, fsm: Any) -> None:
@@ -663,7 +680,8 @@ def _fsm_section(b: _Builder, fsm: Any) -> None:
         plot_fsm(fsm, b.figures / "fsm_parameters.png",
                  title=f"Fault signature matrix of {fsm.model!r}, parameter level")
         b.figure(sec, "fsm_parameters.png", "Parameter (fault candidate) level.")
-        b.table(sec, _fsm_frame(fsm), "fsm_parameters.csv", "Parameter-level signatures")
+        b.table(sec, _fsm_frame(fsm), "fsm_parameters.csv", "Parameter-level signatures",
+                max_rows=0)
 
 
 def _fsm_frame(fsm: Any) -> pd.DataFrame:
@@ -757,7 +775,7 @@ def _network_section(
         sec.items.append(_Text(f"Detection probabilities not computed: {_one_line(err)}"))
         return priors, None
     b.table(sec, detection, "detection.csv",
-            "Detection probabilities P(R=1 | component faulty, all others ok); row '(none)': "
+            "Detection probabilities P(R=1 | component faulty, all others ok); row 'none faulty': "
             "false-alarm probabilities")
     _draw_heatmap(
         detection.set_index("component"), b.figures / "detection.png",
@@ -938,27 +956,39 @@ def _draw_bars(
     log: bool = False,
     markers: Sequence[float] | None = None,
 ) -> None:
+    vals = np.asarray(values, dtype=float)
+    ticks = np.asarray(markers if markers is not None else [], dtype=float)
+    both = np.concatenate([vals, ticks])
+    both = both[np.isfinite(both)]
     with _style():
         fig = _new_figure(7.0, max(2.2, 0.3 * len(labels) + 1.1))
         ax = fig.add_subplot(1, 1, 1)
         y = np.arange(len(labels))
-        vals = np.asarray(values, dtype=float)
-        ax.barh(y, vals, color=_FAULT_COLOUR, height=0.65)
+        ax.barh(y, vals, color=_FAULT_COLOUR, height=0.65, label=xlabel)
         if markers is not None:
-            ax.scatter(markers, y, marker="|", s=160, color="black", zorder=3, label="prior")
-            ax.legend(loc="lower right", frameon=False)
+            ax.scatter(ticks, y, marker="|", s=160, linewidths=1.6, color="black", zorder=3,
+                       label="prior")
+            ax.legend(loc="lower right", frameon=True, framealpha=0.9)
         ax.set_yticks(y)
         ax.set_yticklabels(labels)
         ax.invert_yaxis()
         if log:
-            positive = vals[vals > 0]
+            positive = both[both > 0]
             lo = 10 ** math.floor(math.log10(positive.min())) if positive.size else 1e-6
+            hi = 10 ** math.ceil(math.log10(positive.max())) if positive.size else 1.0
             ax.set_xscale("log")
-            ax.set_xlim(lo, 1.0)
+            ax.set_xlim(lo, min(1.0, hi) if hi > lo else 1.0)
         else:
-            ax.set_xlim(0.0, 1.0)
-            for yi, v in zip(y, vals, strict=True):
-                ax.text(min(v + 0.01, 0.93), yi, f"{v:.2f}", va="center", fontsize=7.5)
+            # A probability axis, cut at the next tenth above the largest value so that
+            # small posteriors stay readable.
+            top = max(both.max() if both.size else 1.0, 1e-9)
+            ax.set_xlim(0.0, min(1.0, math.ceil(top * 10.0 + 0.5) / 10.0))
+        right = ax.get_xlim()[1]
+        for yi, v in enumerate(vals):
+            t = ticks[yi] if yi < ticks.size and np.isfinite(ticks[yi]) else 0.0
+            x = max(v, t, ax.get_xlim()[0])
+            x = x * 1.12 if log else x + 0.012 * right
+            ax.text(x, yi, f"{v:.2g}" if v < 0.01 else f"{v:.2f}", va="center", fontsize=7.5)
         ax.set_xlabel(xlabel)
         ax.set_title(title)
         _save(fig, path)
@@ -1106,34 +1136,38 @@ def _draw_layered(
     n_cols = int(max(x for x, _ in pos.values())) + 1
     n_rows = int(max(-y for _, y in pos.values())) + 1
     notes = notes or {}
+    longest = max(len(n) + len(notes.get(n, "")) for n in graph.nodes)
+    col_width = max(1.6, 0.075 * longest + 0.9)  # inches per column
     with _style():
-        fig = _new_figure(max(5.0, 3.0 * n_cols + 0.5), max(2.5, 0.42 * n_rows + 1.0))
-        ax = fig.add_subplot(1, 1, 1)
-        for u, v in graph.edges:
-            (x0, y0), (x1, y1) = pos[u], pos[v]
-            rad = 0.0 if x1 - x0 <= 1 else 0.12
-            ax.add_patch(FancyArrowPatch(
-                (x0 + 0.28, y0), (x1 - 0.28, y1), arrowstyle="-|>", mutation_scale=8,
-                color="#7a7a7a", linewidth=0.7, alpha=0.8,
-                connectionstyle=f"arc3,rad={rad}", zorder=1,
-            ))
+        fig = _new_figure(col_width * n_cols + 0.4, 0.36 * n_rows + 1.0)
+        fig.set_layout_engine("none")
+        ax = fig.add_axes((0.01, 0.01, 0.98, 0.90))
+        boxes = {}
         for node, (x, y) in pos.items():
             colour = _LAYER_COLOURS.get(layers.get(node, ""), "#555555")
             label = node + (f"  {notes[node]}" if node in notes else "")
-            ax.text(x, y, label, ha="center", va="center", fontsize=7.5, zorder=2,
-                    bbox={"boxstyle": "round,pad=0.25", "facecolor": "white",
-                          "edgecolor": colour, "linewidth": 1.2})
-        names = {0: "components"}
-        for x in range(1, n_cols - 1):
-            names[x] = "variables"
-        names[n_cols - 1] = "residuals"
+            text = ax.text(x, y, label, ha="center", va="center", fontsize=7.5, zorder=3,
+                           bbox={"boxstyle": "round,pad=0.3", "facecolor": "white",
+                                 "edgecolor": colour, "linewidth": 1.2})
+            boxes[node] = text
+        names = {0: "components", n_cols - 1: "residuals"}
         for x in range(n_cols):
-            ax.text(x, 0.9, names[x], ha="center", va="bottom", fontsize=8.5,
-                    fontweight="bold", color="#333333")
-        ax.set_xlim(-0.6, n_cols - 0.4)
-        ax.set_ylim(-(n_rows - 1) - 0.6, 1.4)
+            ax.text(x, 0.75, names.get(x, "variables"), ha="center", va="bottom",
+                    fontsize=8.5, fontweight="bold", color="#333333")
+        ax.set_xlim(-0.5, n_cols - 0.5)
+        ax.set_ylim(-(n_rows - 1) - 0.6, 1.2)
         ax.axis("off")
         ax.set_title(title)
+        fig.canvas.draw()  # sizes the label boxes, which clip the arrows below
+        for u, v in graph.edges:
+            (x0, y0), (x1, y1) = pos[u], pos[v]
+            rad = 0.0 if x1 - x0 <= 1 else 0.15 * (1 if y1 >= y0 else -1)
+            ax.add_patch(FancyArrowPatch(
+                (x0, y0), (x1, y1), arrowstyle="-|>", mutation_scale=8,
+                color="#7a7a7a", linewidth=0.7, alpha=0.85, shrinkA=1, shrinkB=1,
+                patchA=boxes[u].get_bbox_patch(), patchB=boxes[v].get_bbox_patch(),
+                connectionstyle=f"arc3,rad={rad}", zorder=1,
+            ))
         _save(fig, path)
 
 
@@ -1150,7 +1184,8 @@ h2 { font-size: 1.35em; margin-top: 2em; border-bottom: 1px solid #cbd5e0;
      padding-bottom: 0.2em; }
 h3 { font-size: 1.1em; margin-top: 1.6em; }
 nav { background: #edf2f7; padding: 0.6em 1em; border-radius: 4px; font-size: 0.92em; }
-nav a { margin-right: 1.1em; color: #2b6cb0; text-decoration: none; white-space: nowrap; }
+nav a { display: inline-block; margin: 0.1em 1.1em 0.1em 0; color: #2b6cb0;
+        text-decoration: none; white-space: nowrap; }
 figure { margin: 1em 0; }
 figure img { max-width: 100%; height: auto; border: 1px solid #e2e8f0; }
 figcaption, .caption { color: #4a5568; font-size: 0.9em; margin: 0.3em 0; }
@@ -1160,6 +1195,8 @@ th, td { border: 1px solid #e2e8f0; padding: 0.25em 0.6em; text-align: left;
 th { background: #edf2f7; }
 tr:nth-child(even) td { background: #f7fafc; }
 td { max-width: 40em; overflow-wrap: anywhere; }
+td:first-child { white-space: nowrap; }
+div.table { overflow-x: auto; max-width: 100%; }
 dl.kv { display: grid; grid-template-columns: max-content auto; gap: 0.2em 1.2em; }
 dl.kv dt { font-weight: 600; }
 dl.kv dd { margin: 0; }
@@ -1177,7 +1214,7 @@ def _render_html(heading: str, b: _Builder) -> str:
         f"<h1>{html.escape(heading)}</h1>",
         "<nav>"
         + "".join(
-            f'<a href="#{s.anchor}">{html.escape(s.title)}</a>'
+            f'<a href="#{s.anchor}">{html.escape(s.title)}</a> '
             for s in b.sections
             if s.level == 2
         )
@@ -1209,15 +1246,17 @@ def _html_item(item: Any) -> str:
             f"<figcaption>{html.escape(item.caption)}</figcaption></figure>"
         )
     if isinstance(item, _Table):
-        shown = _display(item.frame.head(item.max_rows))
-        table = shown.to_html(index=False, border=0, escape=True, na_rep="")
         link = f'<a href="tables/{html.escape(item.csv)}">{html.escape(item.csv)}</a>'
+        caption = f'<p class="caption"><strong>{html.escape(item.caption)}</strong> ({link})</p>'
+        if item.max_rows == 0:
+            return caption
+        shown = _display(_shown(item).head(item.max_rows))
+        table = shown.to_html(index=False, border=0, escape=True, na_rep="")
         more = ""
         if len(item.frame) > item.max_rows:
             more = (f'<p class="more">First {item.max_rows} of {len(item.frame)} rows; '
                     f"all in {link}.</p>")
-        caption = f'<p class="caption"><strong>{html.escape(item.caption)}</strong> ({link})</p>'
-        return caption + table + more
+        return f'{caption}<div class="table">{table}</div>{more}'
     raise TypeError(f"unknown report item {item!r}")  # pragma: no cover
 
 
@@ -1243,13 +1282,19 @@ def _markdown_item(item: Any) -> list[str]:
         return [f"![{_md_escape(item.caption)}](figures/{item.file})", "",
                 f"*{_md_escape(item.caption)}*"]
     if isinstance(item, _Table):
-        lines = [f"**{_md_escape(item.caption)}** ([{item.csv}](tables/{item.csv}))", ""]
-        lines += _md_table(_display(item.frame.head(item.max_rows)))
+        lines = [f"**{_md_escape(item.caption)}** ([{item.csv}](tables/{item.csv}))"]
+        if item.max_rows == 0:
+            return lines
+        lines += ["", *_md_table(_display(_shown(item).head(item.max_rows)))]
         if len(item.frame) > item.max_rows:
             lines += ["", f"First {item.max_rows} of {len(item.frame)} rows; all in "
                           f"[{item.csv}](tables/{item.csv})."]
         return lines
     raise TypeError(f"unknown report item {item!r}")  # pragma: no cover
+
+
+def _shown(item: _Table) -> pd.DataFrame:
+    return item.frame if item.shown is None else item.shown
 
 
 def _md_table(frame: pd.DataFrame) -> list[str]:
@@ -1292,6 +1337,10 @@ def _plain(value: Any) -> Any:
     if isinstance(value, list | tuple | set | frozenset):
         return ", ".join(str(v) for v in value)
     return value
+
+
+def _shorten(text: str, width: int) -> str:
+    return text if len(text) <= width else text[: width - 1].rstrip() + " \u2026"
 
 
 def _wrap(text: str, width: int) -> str:
