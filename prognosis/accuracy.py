@@ -618,7 +618,7 @@ def evaluate_accuracy(
         names = [k for k in post.columns if k == c or str(k).startswith(f"{c}=")]
         p_unique[:, j] = post[names].to_numpy(dtype=float).sum(axis=1)
     p = np.clip(p_unique, 0.0, 1.0)[inverse]
-    detected = alarms.any(axis=1)
+    detected: np.ndarray = np.asarray(alarms.any(axis=1), dtype=bool)
     text_unique = ["".join("1" if a else "0" for a in row) for row in unique]
     patterns = [text_unique[k] for k in inverse]
 
@@ -641,25 +641,25 @@ def evaluate_accuracy(
     # no class (as in FaultSignatureMatrix.classes): size 0, best achievable 0.
     same_class = (sig[:, None, :] == sig[None, :, :]).all(axis=2).sum(axis=1)
     same_class = np.where(sig.any(axis=1), same_class, 0)
-    rows = np.flatnonzero(single)
-    if rows.size:
-        t = np.argmax(y[rows], axis=1)
-        pr = p[rows]
-        pt = pr[np.arange(rows.size), t]
+    srows = np.flatnonzero(single)
+    if srows.size:
+        t = np.argmax(y[srows], axis=1)
+        pr = p[srows]
+        pt = pr[np.arange(srows.size), t]
         greater = (pr > pt[:, None] + TIE_TOLERANCE).sum(axis=1)
         tied = (np.abs(pr - pt[:, None]) <= TIE_TOLERANCE).sum(axis=1)
-        p_truth[rows] = pt
-        top1[rows] = _topk_credit(greater, tied, 1)
-        top2[rows] = _topk_credit(greater, tied, 2)
-        rank[rows] = greater + (tied + 1) / 2
-        hit = cand[rows, t]
-        size = np.maximum(cand[rows].sum(axis=1), 1)
-        fsm_top1[rows] = np.where(hit, 1.0 / size, 0.0)
-        fsm_top2[rows] = np.where(hit, np.minimum(1.0, 2.0 / size), 0.0)
+        p_truth[srows] = pt
+        top1[srows] = _topk_credit(greater, tied, 1)
+        top2[srows] = _topk_credit(greater, tied, 2)
+        rank[srows] = greater + (tied + 1) / 2
+        hit = cand[srows, t]
+        size = np.maximum(cand[srows].sum(axis=1), 1)
+        fsm_top1[srows] = np.where(hit, 1.0 / size, 0.0)
+        fsm_top2[srows] = np.where(hit, np.minimum(1.0, 2.0 / size), 0.0)
         k = same_class[t]
-        class_size[rows] = k
-        best_top1[rows] = np.where(k > 0, 1.0 / np.maximum(k, 1), 0.0)
-        best_top2[rows] = np.where(k > 0, np.minimum(1.0, 2.0 / np.maximum(k, 1)), 0.0)
+        class_size[srows] = k
+        best_top1[srows] = np.where(k > 0, 1.0 / np.maximum(k, 1), 0.0)
+        best_top2[srows] = np.where(k > 0, np.minimum(1.0, 2.0 / np.maximum(k, 1)), 0.0)
     predicted = [components[j] for j in np.argmax(p, axis=1).tolist()]
 
     det_single = single & detected
