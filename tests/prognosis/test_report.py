@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import html.parser
+import shutil
 from pathlib import Path
 
 import networkx as nx
@@ -260,9 +261,9 @@ def test_given_examples_are_used(setup, tmp_path):
     pd.testing.assert_frame_equal(got, want, check_dtype=False, rtol=1e-12)
 
 
-def test_second_run_replaces_the_report(setup, tmp_path):
+def test_second_run_replaces_the_report(setup, report, tmp_path):
     out = tmp_path / "r"
-    write_report(out, **setup)
+    shutil.copytree(report.parent, out)  # a first run, with the default examples
     first = {p.name for p in (out / "tables").glob("example_*")}
     assert len(first) > 2
     (out / "notes.txt").write_text("mine")  # not the report's: must survive
@@ -278,9 +279,10 @@ def test_second_run_replaces_the_report(setup, tmp_path):
         assert (out / src).is_file()
 
 
-def test_failed_run_keeps_the_previous_report(setup, tmp_path, monkeypatch):
+def test_failed_run_keeps_the_previous_report(setup, report, tmp_path, monkeypatch):
     out = tmp_path / "r"
-    index = write_report(out, **setup, title="first")
+    shutil.copytree(report.parent, out)
+    index = out / "index.html"
     before = index.read_text(encoding="utf-8")
     figures = sorted(p.name for p in (out / "figures").iterdir())
 
