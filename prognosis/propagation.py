@@ -232,7 +232,7 @@ def _variables(arrs: ARRSet,
         raise NetworkSpecificationError(
             f"propagation DAG of {model!r}: variable label {dup[0]!r} is given twice")
     of_output = _output_variables(arrs, [n for _, n in wanted if n in outs])
-    units = {}
+    units: dict[str, str | None] = {}
     for s in dbg.sensors:  # a bond variable a sensor measures has the sensor's unit
         expr = dbg.relation(f"{s.name}:sensor").expr
         for sym in expr.free_symbols:
@@ -517,11 +517,10 @@ def propagation_dag(
                      targets=tuple(f.source for f in fs),
                      kind="sensor" if fs and all(f.kind == "sensor" for f in fs)
                      else "component")
-    used = [v for v in vars_ if v.label in dag]
-    for v in used:
-        out.add_node(v.label, layer="variable", states=DEFAULT_STATES["variable"],
-                     label=v.label, dbg_variable=v.dbg_variable, unit=v.unit,
-                     source=v.source, kind=v.kind)
+    for var in (x for x in vars_ if x.label in dag):
+        out.add_node(var.label, layer="variable", states=DEFAULT_STATES["variable"],
+                     label=var.label, dbg_variable=var.dbg_variable, unit=var.unit,
+                     source=var.source, kind=var.kind)
     for r in residuals:
         rel = dbg.residuals[r]
         out.add_node(r, layer="residual", states=DEFAULT_STATES["residual"],
@@ -763,7 +762,8 @@ def draw_propagation_dag(
             color="white" if n in post and float(post[n]) > 0.6 else "black",
             bbox={"boxstyle": "round,pad=0.35", "facecolor": fill,
                   "edgecolor": _EDGE[layer[n]], "linewidth": 1.2})
-    palette = [*colormaps["tab10"].colors, *colormaps["Dark2"].colors]  # saturated only
+    palette = [*getattr(colormaps["tab10"], "colors", ()),  # saturated colours only
+               *getattr(colormaps["Dark2"], "colors", ())]
     comps = [n for n in dag if layer[n] == "component"]
     colour = {c: palette[i % len(palette)] for i, c in enumerate(comps)}
     for u, w, a in dag.edges(data=True):
