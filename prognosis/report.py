@@ -1083,22 +1083,25 @@ def _draw_peaks(
 
 
 def _layer_positions(graph: nx.DiGraph) -> dict[str, tuple[float, float]]:
-    """Columns by layer (variables by depth), rows ordered by a barycentre sweep."""
+    """Three columns by layer, rows ordered by barycentre sweeps.
+
+    Variables share the middle column (in topological order before the sweeps), so a
+    chain of variables does not stretch the drawing; edges between them are drawn as
+    arcs.
+    """
     layers = nx.get_node_attributes(graph, "layer")
     depth: dict[str, int] = {}
     for node in nx.topological_sort(graph):
-        if layers.get(node) == "component":
-            depth[node] = 0
-        else:
-            preds = [depth[p] for p in graph.predecessors(node)]
-            depth[node] = max(preds, default=0) + 1
-    max_var = max((d for n, d in depth.items() if layers.get(n) == "variable"), default=0)
+        depth[node] = 0 if layers.get(node) == "component" else 1
+    max_var = 1 if any(layers.get(n) == "variable" for n in graph.nodes) else 0
     for node in graph.nodes:
         if layers.get(node) == "residual":
             depth[node] = max_var + 1
     columns: dict[int, list[str]] = {}
-    for node in graph.nodes:  # network order: components by name, ...
+    for node in nx.lexicographical_topological_sort(graph):
         columns.setdefault(depth[node], []).append(node)
+    if 0 in columns:
+        columns[0].sort()
     keys = sorted(columns)
     for _ in range(2):  # barycentre sweeps, left to right, against the previous column
         for c in keys[1:]:
@@ -1155,13 +1158,16 @@ def _draw_layered(
             ax.text(x, 0.75, names.get(x, "variables"), ha="center", va="bottom",
                     fontsize=8.5, fontweight="bold", color="#333333")
         ax.set_xlim(-0.5, n_cols - 0.5)
-        ax.set_ylim(-(n_rows - 1) - 0.6, 1.2)
+        ax.set_ylim(-(n_rows - 1) - 1.2, 1.2)
         ax.axis("off")
         ax.set_title(title)
         fig.canvas.draw()  # sizes the label boxes, which clip the arrows below
         for u, v in graph.edges:
             (x0, y0), (x1, y1) = pos[u], pos[v]
-            rad = 0.0 if x1 - x0 <= 1 else 0.15 * (1 if y1 >= y0 else -1)
+            if x1 == x0:  # variable to variable, in one column
+                rad = -0.6
+            else:
+                rad = 0.0 if x1 - x0 <= 1 else 0.15 * (1 if y1 >= y0 else -1)
             ax.add_patch(FancyArrowPatch(
                 (x0, y0), (x1, y1), arrowstyle="-|>", mutation_scale=8,
                 color="#7a7a7a", linewidth=0.7, alpha=0.85, shrinkA=1, shrinkB=1,
