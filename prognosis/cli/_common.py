@@ -191,3 +191,35 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 __all__.append("atomic_write_text")
 _ = BondGraphError
+
+
+def model_path_arg(path: str) -> Path:
+    """Resolve a model named on the command line to its file path.
+
+    Parameters
+    ----------
+    path : str
+        A file path, or the name of a shipped model (``emu_traction``).
+
+    Returns
+    -------
+    Path
+        The model file (absolute).
+
+    Examples
+    --------
+    >>> model_path_arg("dc_motor").name
+    'dc_motor.toml'
+    """
+    from bg_core.io import MODEL_DIR
+
+    p = Path(path)
+    if not p.exists() and not path.endswith(".toml") and (MODEL_DIR / f"{path}.toml").is_file():
+        p = MODEL_DIR / f"{path}.toml"
+    if not p.is_file():
+        raise ModelFileError(f"{path}: no such model file; expected a .toml model or the name "
+                             "of a shipped model")
+    return p.resolve()
+
+
+__all__.append("model_path_arg")

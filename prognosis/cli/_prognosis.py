@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
 from bg_core.exceptions import DataError
-from prognosis.cli._common import atomic_write_text, default_model, load_model_arg, say
+from prognosis.cli._common import emit, emit_table, model_path_arg, say
 
 __all__ = ["register"]
 
@@ -21,51 +20,82 @@ def register(sub: Any) -> None:
     sub : argparse._SubParsersAction
         The subcommand collection.
     """
-    p = sub.add_parser("run", help="do the whole job on a model (the embedded default "
-                                   "when none is given) and write a report folder")
+    p = sub.add_parser("run", help="do the whole job on a model (the embedded EMU traction "
+                                   "drive when none is given): campaigns, network, accuracy, "
+                                   "report folder")
     p.add_argument("model", nargs="?", default=None,
                    help="model file (default: the shipped EMU traction drive)")
+    p.add_argument("--faults", default=None, metavar="FILE.toml",
+                   help="fault catalogue (default: data/faults/<model>.toml)")
     p.add_argument("--out", default="prognosis-report", help="report folder "
                    "(default ./prognosis-report)")
-    p.add_argument("--t-end", type=float, default=None, help="simulated time, s")
+    p.add_argument("--scenarios", type=int, default=None, metavar="N",
+                   help="training campaign size (default 4000; the held-out campaign is "
+                        "about 40 %% of it)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask scheduler address instead of local workers")
+    p.add_argument("--seed", type=int, default=0, help="training campaign seed (default 0)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--format", choices=("table", "json"), default="table",
+                   help="terminal summary format (default table)")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from bg_core.causality import assign_causality
-    from bg_core.draw import draw_bond_graph, plot_signals
-    from bg_core.equations import derive_state_equations, to_latex
-    from bg_core.io import equations_to_json
+    from prognosis.pipeline import run_main_job
 
-    model = args.model or default_model()
+    if args.scenarios is not None and args.scenarios < 10:
+        raise DataError(f"--scenarios {args.scenarios}: expected at least 10")
+    if args.workers is not None and args.workers < 0:
+        raise DataError(f"--workers {args.workers}: expected 0 or more")
+    if args.scheduler is not None and args.workers is not None:
+        raise DataError("--workers and --scheduler: give one of them, not both")
+    if args.seed < 0:
+        raise DataError(f"--seed {args.seed}: expected an integer >= 0")
+    if args.faults is not None and not Path(args.faults).is_file():
+        raise DataError(f"--faults {args.faults}: no such file; expected a fault catalogue")
     out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise DataError(f"--out {out}: cannot create the report folder ({err.strerror})") from None
-    bg = load_model_arg(model)
-    ca = assign_causality(bg)
-    eqs = derive_state_equations(bg, ca)
-    say(f"model {bg.name!r}: {len(bg.elements)} elements, {len(bg.bonds)} bonds, "
-        f"{eqs.n_states} states, {len(bg.sensors)} sensors/outputs")
-    atomic_write_text(out / "equations.json", equations_to_json(eqs) + "\n")
-    atomic_write_text(out / "equations.tex", to_latex(eqs) + "\n")
-    draw_bond_graph(bg, ca, out / "bond_graph.png")
-    draw_bond_graph(bg, ca, out / "bond_graph.svg")
-    from bg_core.simulate import simulate
+    if out.exists() and not out.is_dir():
+        raise DataError(f"--out {out}: exists and is not a folder")
+    model = model_path_arg(args.model) if args.model is not None else None
+    n_train = args.scenarios or 4000
+    table = args.format == "table"
+    job = run_main_job(out, model, args.faults, train_scenarios=n_train,
+                       test_scenarios=max(10, int(0.4 * n_train)), seed=args.seed,
+                       workers=args.workers, scheduler=args.scheduler,
+                       progress=(lambda m: say(f"- {m}")) if table else None,
+                       progress_bars=table and not args.no_progress)
+    summary = job.summary()
+    if not table:
+        emit(summary)
+        return 0
+    acc = summary["accuracy"]
+    camp = summary["campaigns"]
+    say("")
+    say(f"{summary['model']}: {len(summary['arrs'])} ARRs, network of "
+        f"{summary['network']['nodes']} nodes; campaigns: {camp['train']['ok']} training and "
+        f"{camp['test']['ok']} held-out scenarios")
+    say(f"held-out accuracy: top-1 {acc['top1']:.3f} (FSM only {acc['fsm_top1']:.3f}, best "
+        f"achievable {acc['best_top1']:.3f}), top-2 {acc['top2']:.3f}, false alarms "
+        f"{acc['false_alarm_rate']:.3f}, missed detections {acc['missed_detection_rate']:.3f}, "
+        f"Brier {acc['brier']:.4f}")
+    ex = summary["example"]
+    alarms = ", ".join(f"{r}={v}" for r, v in ex["evidence"].items())
+    say("")
+    say(f"example alarm pattern ({ex['source']}):")
+    say(f"  {alarms}")
+    say("component probabilities P(faulty | alarms):")
+    rows = sorted(({"component": c, "P(faulty)": p} for c, p in ex["posterior_faulty"].items()),
+                  key=lambda r: -r["P(faulty)"])
+    emit_table(rows, ["component", "P(faulty)"], "table")
+    say("top propagation paths:")
+    emit_table(ex["paths"], ["rank", "probability", "path", "states"], "table")
+    say("")
+    say(f"report: {job.index.resolve()}  (network: {job.network_path}, "
+        f"{summary['timings_s']['total']:.0f} s)")
+    return 0
 
-    t_end = args.t_end if args.t_end is not None else 1.0
-    res = simulate(eqs, t_end)
-    df = res.to_frame()
-    tmp = out / ".simulation.csv.tmp"
-    df.to_csv(tmp, index=False)
-    tmp.replace(out / "simulation.csv")
-    plot_signals(res, out / "simulation.png")
-    summary = {"model": bg.name, "states": [x.name for x in eqs.states],
-               "derivative_causality": list(ca.derivative),
-               "simulation": {"status": res.status, "message": res.message, "t_end": t_end}}
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    say(f"simulation: {res.message}")
-    say(f"report written to {out.resolve()}: bond_graph.png/.svg, equations.json/.tex, "
-        "simulation.csv/.png, summary.json")
-    return 0 if res.success else 1
+
+

@@ -1,0 +1,200 @@
+"""Campaigns, learning and reports: ``prognosis campaign``, ``learn`` and ``report``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from bg_core.exceptions import DataError
+from prognosis.cli._common import add_format, emit, emit_table, say
+
+__all__ = ["register"]
+
+
+def register(sub: Any) -> None:
+    """Register ``campaign``, ``learn`` and ``report``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subcommand collection.
+    """
+    p = sub.add_parser("campaign", help="run a simulation campaign (fault scenarios x "
+                                        "severities x Monte Carlo) into a directory")
+    p.add_argument("model", help="model file or shipped model name (e.g. emu_traction)")
+    p.add_argument("--faults", required=True, metavar="FILE.toml",
+                   help="fault catalogue (e.g. data/faults/emu_traction.toml)")
+    p.add_argument("--out", required=True, metavar="DIR", help="campaign directory "
+                   "(resumed if it holds the same campaign)")
+    p.add_argument("--scenarios", type=int, default=2000, metavar="N",
+                   help="approximate number of scenarios (default 2000)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: one per core; 0: in this process)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask scheduler address (tcp://host:port) instead of local workers")
+    p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
+    p.add_argument("--held-out", action="store_true",
+                   help="build the held-out variant: severities between the trained ones "
+                        "and the other operating points")
+    p.add_argument("--calibration", metavar="DIR", default=None,
+                   help="reuse the thresholds of this (training) campaign directory")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a different campaign stored in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_format(p, choices=("table", "json"))
+    p.set_defaults(func=_campaign)
+
+    p = sub.add_parser("learn", help="learn the Bayesian network from a campaign directory")
+    p.add_argument("campaign", metavar="DIR", help="campaign directory")
+    p.add_argument("--out", required=True, metavar="NETWORK.bif|xmlbif",
+                   help="network file to write (BIF or XMLBIF by suffix)")
+    p.add_argument("--horizon", type=float, default=None, metavar="HOURS",
+                   help="prior horizon in operating hours (default: the catalogue's)")
+    p.add_argument("--residual-model", choices=("hybrid", "table", "noisy-or"),
+                   default="hybrid", help="CPD model of the residual nodes (default hybrid)")
+    p.add_argument("--ess", type=float, default=5.0,
+                   help="equivalent sample size of the Dirichlet/BDeu priors (default 5)")
+    add_format(p, choices=("table", "json"))
+    p.set_defaults(func=_learn)
+
+    p = sub.add_parser("report", help="write the report folder of a campaign")
+    p.add_argument("campaign", metavar="DIR", help="(training) campaign directory")
+    p.add_argument("--out", required=True, metavar="REPORT_DIR", help="report folder")
+    p.add_argument("--network", metavar="NETWORK.bif", default=None,
+                   help="network to report on (default: learned from DIR)")
+    p.add_argument("--test", metavar="DIR", default=None,
+                   help="held-out campaign directory: adds the accuracy section")
+    p.set_defaults(func=_report)
+
+
+#: Severity levels per fault of a training campaign (a held-out one runs the midpoints).
+_SEVERITIES = 3
+
+
+def _positive(value: int, option: str) -> int:
+    if value < 1:
+        raise DataError(f"{option} {value}: expected a positive integer")
+    return value
+
+
+def _campaign(args: argparse.Namespace) -> int:
+    from prognosis.campaign import load_campaign_results, run_campaign
+    from prognosis.catalogue import load_catalogue
+    from prognosis.cli._common import load_model_arg, model_path_arg
+    from prognosis.evaluator import (
+        HELD_OUT_OPERATING_POINTS,
+        TRACTION_OPERATING_POINTS,
+        Calibration,
+        default_campaign,
+    )
+    from prognosis.pipeline import held_out_catalogue
+
+    _positive(args.scenarios, "--scenarios")
+    if args.workers is not None and args.workers < 0:
+        raise DataError(f"--workers {args.workers}: expected 0 or more")
+    if args.seed < 0:
+        raise DataError(f"--seed {args.seed}: expected an integer >= 0")
+    if args.scheduler is not None and args.workers is not None:
+        raise DataError("--workers and --scheduler: give one of them, not both")
+    if not Path(args.faults).is_file():
+        raise DataError(f"--faults {args.faults}: no such file; expected a fault catalogue "
+                        "(.toml)")
+    bg = load_model_arg(args.model)
+    model_path = model_path_arg(args.model)
+    catalogue = load_catalogue(args.faults)
+    calibration = None
+    if args.calibration is not None:
+        if not Path(args.calibration).is_dir():
+            raise DataError(f"--calibration {args.calibration}: no such campaign directory")
+        record = dict(load_campaign_results(args.calibration).evaluator)
+        if "calibration" not in record:
+            raise DataError(f"--calibration {args.calibration}: its campaign.json holds no "
+                            "calibration; expected a directory written by prognosis campaign")
+        calibration = Calibration.from_dict(record["calibration"])
+    ops = None
+    traction = bg.name == "emu_traction"
+    if args.held_out:
+        catalogue = held_out_catalogue(catalogue, _SEVERITIES)
+        ops = HELD_OUT_OPERATING_POINTS if traction else None
+        if calibration is None:
+            raise DataError("--held-out: give --calibration DIR (the training campaign), so "
+                            "that the held-out scenarios are judged by the trained thresholds")
+    quiet = args.format != "table"
+    if not quiet:
+        say(f"model {bg.name!r}: preparing the campaign (ARRs, compiled kernel, thresholds)")
+    campaign, evaluator = default_campaign(
+        model_path, catalogue, scenarios=args.scenarios, seed=args.seed,
+        severities_per_fault=_SEVERITIES - 1 if args.held_out else _SEVERITIES,
+        operating_points=ops if ops is not None else (
+            TRACTION_OPERATING_POINTS if traction else None),
+        calibration=calibration)
+    if not quiet:
+        say(f"{len(campaign.scenarios)} scenarios into {args.out}")
+    result = run_campaign(campaign, evaluator, args.out, workers=args.workers,
+                          scheduler=args.scheduler, progress=not args.no_progress,
+                          overwrite=args.overwrite, evaluator=evaluator.record())
+    doc = {"out": str(Path(args.out)), "scenarios": result.n_scenarios, "ok": result.n_ok,
+           "failed": result.n_failed, "missing": len(result.missing)}
+    if args.format == "json":
+        emit(doc)
+    else:
+        say(f"campaign {args.out}: {result.n_ok} ok, {result.n_failed} failed, "
+            f"{len(result.missing)} not run")
+    return 0 if result.complete else 1
+
+
+def _learn(args: argparse.Namespace) -> int:
+    from prognosis.network import save_network
+    from prognosis.pipeline import system_from_campaign
+
+    out = Path(args.out)
+    if out.suffix.lower() not in (".bif", ".xmlbif", ".xml"):
+        raise DataError(f"--out {args.out}: expected a file ending in .bif or .xmlbif")
+    if args.ess <= 0:
+        raise DataError(f"--ess {args.ess}: expected a positive number")
+    if not Path(args.campaign).is_dir():
+        raise DataError(f"{args.campaign}: no such campaign directory")
+    sysm = system_from_campaign(args.campaign, horizon_hours=args.horizon,
+                                residual_model=args.residual_model,
+                                equivalent_sample_size=args.ess)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise DataError(f"--out {args.out}: cannot create its folder ({err.strerror})") from None
+    save_network(sysm.network, out)
+    net = sysm.network
+    layers = {"component": len(net.components), "variable": len(net.variables),
+              "residual": len(net.residuals)}
+    doc = {"network": str(out), "nodes": len(net.nodes), "layers": layers,
+           "scenarios": sysm.results.n_ok, "horizon_hours": sysm.horizon_hours,
+           "priors": {c: net.cpd(c).column()["faulty"] for c in net.components}}
+    if args.format == "json":
+        emit(doc)
+    else:
+        say(f"network {out}: {doc['nodes']} nodes "
+            f"({', '.join(f'{n} {k}' for k, n in layers.items())}), learned from "
+            f"{doc['scenarios']} scenarios; priors over {sysm.horizon_hours:g} h:")
+        emit_table([{"component": c, "P(faulty)": p} for c, p in doc["priors"].items()],
+                   ["component", "P(faulty)"], "table")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from prognosis.pipeline import report_from_directory
+
+    for d in (args.campaign, args.test):
+        if d is not None and not Path(d).is_dir():
+            raise DataError(f"{d}: no such campaign directory")
+    if args.network is not None and not Path(args.network).is_file():
+        raise DataError(f"--network {args.network}: no such file")
+    index, accuracy = report_from_directory(args.campaign, args.out, network=args.network,
+                                            test=args.test,
+                                            progress=lambda m: say(f"  {m}"))
+    say(f"report written to {index.resolve()}")
+    if accuracy is not None:
+        s = accuracy.summary
+        say(f"held-out accuracy: top-1 {s['top1']:.3f}, top-2 {s['top2']:.3f}, FSM-only top-1 "
+            f"{s['fsm_top1']:.3f}, best achievable {s['best_top1']:.3f}, Brier "
+            f"{s['brier']:.4f}")
+    return 0
