@@ -326,3 +326,19 @@ def test_out_dir_is_a_file(setup, tmp_path):
     assert isinstance(info.value, ReportError)
     assert str(target) in str(info.value) and "\n" not in str(info.value)
     assert target.read_text() == "x"
+
+
+def test_accuracy_section(setup, tmp_path):
+    from prognosis.accuracy import evaluate_accuracy
+
+    accuracy = evaluate_accuracy(setup["network"], setup["results"], fsm=setup["fsm"])
+    index = write_report(tmp_path / "r", **setup, accuracy=accuracy, examples=[])
+    out = index.parent
+    for name in ("confusion.png", "reliability.png", "isolation.png"):
+        assert f'src="figures/{name}"' in index.read_text(encoding="utf-8")
+        assert (out / "figures" / name).is_file()
+    summary = pd.read_csv(out / "tables" / "accuracy_summary.csv")
+    got = dict(zip(summary["metric"], summary["value"], strict=True))
+    assert float(got["top1"]) == pytest.approx(accuracy.summary["top1"], rel=1e-12)
+    per = pd.read_csv(out / "tables" / "accuracy_components.csv")
+    assert list(per["component"]) == list(accuracy.per_component.index)
