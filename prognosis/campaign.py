@@ -616,6 +616,7 @@ def build_campaign(
     operating_points: Sequence[OperatingPoint] = (OperatingPoint(),),
     sensor_noise: Mapping[str, float] | None = None,
     include_nominal: bool = True,
+    nominal_monte_carlo: int | None = None,
 ) -> Campaign:
     """Build the scenarios of a simulation campaign.
 
@@ -652,6 +653,10 @@ def build_campaign(
         Measurement noise standard deviation per sensor (0 for sensors not named).
     include_nominal : bool
         Whether to include the nominal (fault-free) scenarios.
+    nominal_monte_carlo : int or None
+        Nominal scenarios per operating point (default ``n_monte_carlo``).  A network
+        learns its false-alarm rates from the nominal rows, so a campaign usually wants
+        more of them than of any single fault cell.
 
     Returns
     -------
@@ -721,6 +726,9 @@ def build_campaign(
         "n_monte_carlo": _positive_int(n_monte_carlo, "n_monte_carlo"),
         "severities_per_fault": _positive_int(severities_per_fault, "severities_per_fault"),
         "include_nominal": bool(include_nominal),
+        "nominal_monte_carlo": _positive_int(
+            n_monte_carlo if nominal_monte_carlo is None else nominal_monte_carlo,
+            "nominal_monte_carlo"),
         "double_faults": _double_pairs(catalogue, double_faults),
         "onsets": [_finite(t, "onset", minimum=0.0) for t in onsets],
         "operating_points": [
@@ -795,6 +803,7 @@ def campaign_from_spec(spec: Mapping[str, Any]) -> Campaign:
         pairs = [tuple(p) for p in spec["double_faults"]]
         noise = _FrozenMapping(sorted((k, float(v)) for k, v in spec["sensor_noise"].items()))
         include_nominal = bool(spec["include_nominal"])
+        n_nominal = int(spec.get("nominal_monte_carlo", n_mc))
     except (KeyError, TypeError, ValueError) as err:
         raise CampaignError(f"campaign spec: malformed or missing entry ({err!r})") from err
     drawn = tuple(n for n in sorted(params) if params[n]["tolerance"])
@@ -818,18 +827,18 @@ def campaign_from_spec(spec: Mapping[str, Any]) -> Campaign:
             )
         return tuple(out)
 
-    cells: list[tuple[tuple[FaultInjection, ...], OperatingPoint]] = []
+    cells: list[tuple[tuple[FaultInjection, ...], OperatingPoint, int]] = []
     for op in ops:
         if include_nominal:
-            cells.append(((), op))
+            cells.append(((), op, n_nominal))
         fault_sets = [(f.name,) for f in catalogue.faults] + pairs
         for names in fault_sets:
             for level in range(n_sev):
                 for t0 in onsets:
-                    cells.append((injections(names, level, t0), op))
+                    cells.append((injections(names, level, t0), op, n_mc))
     scenarios: list[FaultScenario] = []
-    for faults, op in cells:
-        for k in range(n_mc):
+    for faults, op, replicates in cells:
+        for k in range(replicates):
             i = len(scenarios)
             values, sim_seed = _scenario_streams(seed, i, nominal, tolerance)
             scenarios.append(

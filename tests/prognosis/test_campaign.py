@@ -143,6 +143,23 @@ def test_severity_levels_span_the_range_and_single_level_is_the_midpoint():
     assert [x.severity for x in c.scenarios if x.fault == "speed_bias"] == [0.0]
 
 
+def test_nominal_scenarios_can_outnumber_a_fault_cell():
+    """The nominal rows teach the network its false-alarm rates, so a campaign may hold
+    more of them per operating point than of any fault cell; the spec rebuilds it."""
+    ops = (OperatingPoint("a", 1.0, "p"), OperatingPoint("b", 0.5, "p"))
+    c = make_campaign(n_monte_carlo=2, severities_per_fault=2, operating_points=ops,
+                      nominal_monte_carlo=7)
+    nominal = [x for x in c.scenarios if x.fault is None]
+    assert len(nominal) == 2 * 7
+    assert sorted({x.monte_carlo for x in nominal}) == list(range(7))
+    assert len(c.scenarios) == 2 * (7 + 3 * 2 * 2)
+    assert [x.id for x in c.scenarios] == list(range(len(c.scenarios)))
+    assert campaign_from_spec(json.loads(c.spec_json())) == c
+    old = json.loads(c.spec_json())
+    del old["nominal_monte_carlo"]  # a spec written before the option: n_monte_carlo
+    assert sum(x.fault is None for x in campaign_from_spec(old).scenarios) == 2 * 2
+
+
 def test_double_faults_and_onsets():
     c = make_campaign(
         double_faults=True,
