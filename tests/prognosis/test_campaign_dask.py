@@ -84,3 +84,23 @@ def test_unreachable_scheduler_is_a_campaign_error(campaign, tmp_path):
             run_campaign(
                 campaign, toy_evaluate, tmp_path, scheduler="tcp://127.0.0.1:9", progress=False
             )
+
+
+def test_the_real_evaluator_on_dask_equals_the_in_process_run(cluster, tmp_path):
+    """``prognosis campaign --scheduler ADDRESS`` with the compiled evaluator (DC motor,
+    REFERENCES G.1) stores exactly the rows of an in-process run with the same seed:
+    the evaluator is pickled to the workers, which compile (or load) the kernel there."""
+    from prognosis.cli import main
+    from tests.prognosis.test_cli_pipeline import FAULTS
+
+    faults = tmp_path / "faults.toml"
+    faults.write_text(FAULTS)
+    common = ["campaign", "dc_motor", "--faults", str(faults), "--scenarios", "40",
+              "--seed", "11", "--no-progress", "--format", "json"]
+    assert main([*common, "--out", str(tmp_path / "local"), "--workers", "0"]) == 0
+    assert main([*common, "--out", str(tmp_path / "dask"),
+                 "--scheduler", cluster.scheduler_address]) == 0
+    local = load_campaign_results(tmp_path / "local")
+    on_dask = load_campaign_results(tmp_path / "dask")
+    assert local.complete and on_dask.complete and local.n_ok == len(local.frame) > 0
+    pd.testing.assert_frame_equal(on_dask.frame, local.frame, check_exact=True)
