@@ -720,7 +720,7 @@ def extended_arrs(
     skipped = 0
     integral = causality == "mixed"
     for k, s in enumerate(sets, start=1):
-        ranking = _rank(m, subset=s, integral=integral)
+        ranking = _rank(m, subset=s, integral=integral, implicit=not integral)
         if len(ranking.residuals) != 1 or any(u not in ranking.known
                                               for ri in s for u in m.relations[ri].unknowns):
             skipped += 1
@@ -769,7 +769,7 @@ def _decoupling_arrs(dbg: DiagnosticBondGraph, m: _Model, have: Sequence[ARR],
         if not need:
             continue
         subset = allrel - (set(faults[fj]) if fj is not None else set())
-        ranking = _rank(m, subset=subset, integral=False)
+        ranking = _rank(m, subset=subset, integral=False, implicit=True)
         for ri in ranking.residuals:
             support, _ = _support(m, ranking, ri)
             fs = {f for rj in support for f in m.relations[rj].faults}

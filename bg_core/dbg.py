@@ -16,8 +16,11 @@ where their co-energy variable is known (``e = D(p)`` once ``p = I f`` is known)
 balances compute the one variable they still lack; a storage element whose input is known but
 whose output is not derivable otherwise is kept in **integral** causality (``p = p(0) +
 Int(e)``); algebraic loops are solved jointly where they are linear (or small and uniquely
-solvable).  A relation whose every variable is already known when it is reached is not used
-to compute anything: it is a *residual sink* and gives an analytical redundancy relation,
+solvable); where such a loop has no closed-form solution (a creep law solved for the
+wheel speed), the residuals of the derivative-causality extended set may tear it, keeping
+one variable as the numerically solved root of its law (:func:`implicit_root`).  A
+relation whose every variable is already known when it is reached is not used to compute
+anything: it is a *residual sink* and gives an analytical redundancy relation,
 named after the junction or element it belongs to.  A bond whose effort and flow are both
 imposed from the same side is *bicausal*.  Variables that cannot be computed (the
 under-determined part, or dynamics that would need an observer) are reported, never dropped.
@@ -57,6 +60,8 @@ from bg_core.types import FIELD_KINDS, JUNCTION_KINDS, ElementKind
 __all__ = [
     "D",
     "Int",
+    "ImplicitRoot",
+    "implicit_root",
     "T",
     "Relation",
     "Assignment",
@@ -127,6 +132,158 @@ class Int(sympy.Function):
 
     def _latex(self, printer: Any) -> str:
         return rf"\int_0^t {printer._print(self.args[0])}\,d\tau"
+
+
+class ImplicitRoot(sympy.Function):
+    """A variable defined implicitly by ``G(x, args) = 0`` and solved numerically.
+
+    Base class of the functions made by :func:`implicit_root`; each subclass holds one
+    equation ``G`` (a sympy expression in the bound symbol ``x`` and the argument
+    symbols).  Numerically (through ``lambdify``, which calls ``_imp_``) the root is found
+    sample by sample by a vectorised, damped Newton iteration from the stored initial
+    guess; samples where it does not converge give NaN, never a silently wrong value.
+    Symbolically, derivatives follow the implicit function theorem,
+    ``dx/da_i = -(dG/da_i)/(dG/dx)``.
+
+    This is the numerically computed quantity inside the diagnostic bond graph of
+    Samantaray et al. (2006): a nonlinear law that has no closed-form inverse (a creep law
+    solved for its flow) is used in implicit form.
+    """
+
+    _x: sympy.Symbol
+    _vars: tuple[sympy.Symbol, ...]
+    _equation: sympy.Expr
+    _guess: float
+    _numeric: Any = None
+
+    @classmethod
+    def equation(cls) -> sympy.Expr:
+        """The defining equation ``G`` with its own symbols (``G = 0``)."""
+        return cls._equation
+
+    def fdiff(self, argindex: int = 1) -> sympy.Expr:  # noqa: D102
+        g = self._equation
+        sub = {self._x: self, **dict(zip(self._vars, self.args, strict=True))}
+        num = sympy.diff(g, self._vars[argindex - 1]).xreplace(sub)
+        den = sympy.diff(g, self._x).xreplace(sub)
+        return -num / den
+
+    @classmethod
+    def _solver(cls) -> Any:
+        if cls._numeric is None:
+            dg = sympy.diff(cls._equation, cls._x)
+            args = [cls._x, *cls._vars]
+            cls._numeric = (sympy.lambdify(args, cls._equation, modules="numpy"),
+                            sympy.lambdify(args, dg, modules="numpy"))
+        return cls._numeric
+
+    def _latex(self, printer: Any) -> str:
+        inner = ", ".join(printer._print(a) for a in self.args)
+        return rf"\operatorname{{{self.func.__name__}}}\left({inner}\right)"
+
+
+def _newton(g: Any, dg: Any, guess: float, args: Sequence[Any]) -> Any:
+    """Vectorised damped Newton iteration for ``g(x, *args) = 0`` (NaN if no root)."""
+    import numpy as np
+
+    vals = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in args),
+                               np.asarray(guess, dtype=float))
+    x = np.array(vals[-1], dtype=float)
+    a = vals[:-1]
+    with np.errstate(all="ignore"):
+        gx = np.asarray(g(x, *a), dtype=float) + np.zeros_like(x)
+        g0 = np.abs(gx)
+        done = gx == 0
+        for _ in range(100):
+            if done.all():
+                break
+            step = gx / (np.asarray(dg(x, *a), dtype=float) + np.zeros_like(x))
+            step = np.where(done | ~np.isfinite(step), 0.0, step)
+            lam = np.ones_like(x)
+            xn, gn = x, gx
+            for _ in range(30):  # halve the step until |g| decreases
+                xn = x - lam * step
+                gn = np.asarray(g(xn, *a), dtype=float) + np.zeros_like(x)
+                bad = ~(np.abs(gn) < np.abs(gx)) & ~done & (step != 0)
+                if not bad.any():
+                    break
+                lam = np.where(bad, lam / 2, lam)
+            small = np.abs(lam * step) <= 1e-12 * (1.0 + np.abs(x))
+            x = np.where(done, x, xn)
+            gx = np.where(done, gx, gn)
+            done = done | small | (gx == 0)
+        # a small step is not a root (g may flatten out where it has none): accept only
+        # where |g| is round-off against its own slope or its value at the guess
+        slope = np.abs(np.asarray(dg(x, *a), dtype=float) + np.zeros_like(x))
+        root = (np.abs(gx) <= 1e-9 * slope * (1.0 + np.abs(x))) | (np.abs(gx) <= 1e-9 * g0)
+        x = np.where(done & root & np.isfinite(gx), x, np.nan)
+    return x if x.ndim else float(x)
+
+
+_ROOTS: dict[str, type[ImplicitRoot]] = {}
+
+
+def _root_impl(cls: type[ImplicitRoot]) -> Any:
+    def imp(*vals: Any) -> Any:
+        g, dg = cls._solver()
+        return _newton(g, dg, cls._guess, vals)
+    return imp
+
+
+def implicit_root(var: str, equation: sympy.Expr, x: sympy.Symbol, *,
+                  guess: float = 0.0) -> sympy.Expr:
+    """The root ``x`` of ``equation = 0`` as a function of the equation's other symbols.
+
+    Parameters
+    ----------
+    var : str
+        The variable the root stands for (names the function, ``root_<var>``).
+    equation : sympy.Expr
+        ``G(x, ...)``; every free symbol other than ``x`` becomes an argument.
+    x : sympy.Symbol
+        The unknown.
+    guess : float
+        Initial value of the Newton iteration (zero: the flow or effort of a resistive
+        law at rest, which picks the branch through the origin).
+
+    Returns
+    -------
+    sympy.Expr
+        ``root_<var>_<tag>(a_1, ..., a_n)``, the tag a digest of the equation: the same
+        equation always gives the same function, so expressions built twice compare equal.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x, a = sympy.symbols("x a")
+    >>> r = implicit_root("x", sympy.atan(x) + x - a, x)
+    >>> r  # doctest: +ELLIPSIS
+    root_x_...(a)
+    >>> f = sympy.lambdify([a], r, modules="numpy")
+    >>> y = f(np.array([0.0, 1.0, 2.0]))
+    >>> bool(np.allclose(np.arctan(y) + y, [0.0, 1.0, 2.0]))
+    True
+    >>> sympy.diff(r, a)  # doctest: +ELLIPSIS
+    1/(1 + 1/(root_x_...(a)**2 + 1))
+    """
+    import hashlib
+    import re
+
+    args = tuple(sorted(equation.free_symbols - {x}, key=str))
+    key = sympy.srepr((x, equation, guess))
+    cls = _ROOTS.get(key)
+    if cls is None:
+        # the name is fixed by the equation: the same in every process, and two
+        # different equations for one variable never share a lambdify name
+        tag = hashlib.sha1(key.encode()).hexdigest()[:6]
+        name = "root_" + re.sub(r"[^0-9A-Za-z_]", "_", var).strip("_") + "_" + tag
+
+        cls = type(name, (ImplicitRoot,), {
+            "_x": x, "_vars": args, "_equation": equation, "_guess": float(guess),
+            "nargs": len(args), "__module__": __name__})
+        cls._imp_ = staticmethod(_root_impl(cls))
+        _ROOTS[key] = cls
+    return cls(*args)
 
 
 def initial_symbol(state: str) -> sympy.Symbol:
@@ -861,8 +1018,14 @@ def _rank(
     symbolic: bool = True,
     given: Iterable[str] = (),
     blocks: bool = True,
+    implicit: bool = False,
 ) -> _Ranking:
-    """Propagate known variables through the relations (see the module docstring)."""
+    """Propagate known variables through the relations (see the module docstring).
+
+    With ``implicit``, an algebraic loop that has no closed-form solution is torn: one
+    variable of a nonlinear law becomes an :func:`implicit_root` of that law, the others
+    follow from it explicitly.
+    """
     rels = m.relations
     active = list(range(len(rels))) if subset is None else sorted(set(subset))
     active_set = set(active)
@@ -947,7 +1110,7 @@ def _rank(
                                  and s.name != u), key=str)) if symbolic else ()
             assignments.append(Assignment(u, rels[ri].id, mode, expr, uses))
             learn(u)
-        block = _find_loop(m, active, used, known, failed) if blocks else None
+        block = _find_loop(m, active, used, known, failed, implicit) if blocks else None
         if block is not None:
             ris, vs, sol_map = block
             loops.append(tuple(vs))
@@ -995,7 +1158,7 @@ def _rank(
 
 def _find_loop(
     m: _Model, active: Sequence[int], used: set[int], known: set[str],
-    failed: set[tuple[int, str]],
+    failed: set[tuple[int, str]], implicit: bool = False,
 ) -> tuple[list[int], list[str], dict[str, sympy.Expr]] | None:
     """Find and solve the smallest algebraic loop among the unused relations."""
     rels = m.relations
@@ -1041,6 +1204,8 @@ def _find_loop(
             comps.append((len(members), members[0], members, vs))
     for _, _, members, vs in sorted(comps):
         sol = _solve_block(m, members, vs)
+        if sol is None and implicit:
+            sol = _tear_block(m, members, vs)
         if sol is not None:
             return members, vs, sol
     return None
@@ -1243,6 +1408,52 @@ def _solve_block(m: _Model, ris: list[int], vs: list[str]) -> dict[str, sympy.Ex
             sols = []
         if len(sols) == 1 and set(sols[0]) == set(syms):
             return {v: sols[0][s].xreplace(back) for v, s in zip(vs, syms, strict=True)}
+    return None
+
+
+def _tear_block(m: _Model, ris: list[int], vs: list[str]) -> dict[str, sympy.Expr] | None:
+    """Solve a nonlinear loop by tearing: one variable is the implicit root of one law.
+
+    For each relation ``rn`` of the block and each variable ``x`` it may compute, the
+    other relations must give every other block variable explicitly from ``x``
+    (propagation); ``rn`` with those substituted is then an equation in ``x`` alone,
+    ``x = root(G)``.  The first tearing found is used (model order of the relations).
+    """
+    rels = m.relations
+    block = set(vs)
+    for rn in ris:
+        for xv in sorted(m.solvable[rn] & block, key=m.variables.index):
+            x = m.symbols[xv]
+            sol: dict[str, sympy.Expr] = {xv: x}
+            rest = block - {xv}
+            others = [ri for ri in ris if ri != rn]
+            progress = True
+            while rest and progress:
+                progress = False
+                for ri in list(others):
+                    left = [u for u in rels[ri].unknowns if u in rest]
+                    if len(left) != 1:
+                        continue
+                    got = m.solve(ri, left[0])
+                    if got is None or got[0].has(Int):
+                        continue
+                    sub = {m.symbols[v]: e for v, e in sol.items()}
+                    expr = got[0].xreplace(sub)
+                    if any(a.has(*(m.symbols[v] for v in block)) for a in expr.atoms(D)):
+                        continue
+                    sol[left[0]] = expr
+                    rest.discard(left[0])
+                    others.remove(ri)
+                    progress = True
+            if rest or others:
+                continue
+            g = rels[rn].expr.xreplace({m.symbols[v]: e for v, e in sol.items()})
+            if g.has(D, Int) and any(a.has(x) for a in g.atoms(D, Int)):
+                continue
+            if x not in g.free_symbols or g.free_symbols & {m.symbols[v] for v in block - {xv}}:
+                continue
+            root = implicit_root(xv, g, x)
+            return {v: e.xreplace({x: root}) for v, e in sol.items()}
     return None
 
 

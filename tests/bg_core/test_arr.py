@@ -310,3 +310,59 @@ def test_dissertation_residuals_vanish_after_the_start_up_transient():
     rel = np.abs(r.values).max(axis=0) / r.scale.max(axis=0)
     for a, x in zip(keep, rel, strict=True):
         assert x < (1e-6 if a.derivative_order <= 1 else 1e-2), (a.name, x)
+
+
+def test_implicit_creep_residual_vanishes_and_responds_to_its_faults():
+    """The EMU drive's derivative-causality residual that leaves the wheel-speed sensor
+    out (REFERENCES B.4 step 4: a law with no closed-form inverse kept as a numerically
+    computed quantity, Samantaray et al. 2006): the creep force from the car's equation
+    of motion, the creep velocity as the implicit root of the creep law, the wheel speed
+    from it and the train speed, and the mesh twist rate from the wheel and gear inertias
+    against w_m/G - w_w.  It vanishes on fault-free data (Newton root to round-off,
+    Savitzky-Golay derivatives up to third order), moves more than 30 times its floor for
+    the faults of its row (parameters times 3, sensors an offset plus a drift), and not
+    for the wheel-speed sensor or a motor fault, which it does not contain."""
+    from bg_core.dbg import ImplicitRoot
+    from tests.bg_core.test_fsm import _inject
+
+    if "emu_traction" not in MODELS:
+        pytest.skip("data/models/emu_traction.toml is not there yet")
+    ext = extended_arrs(model("emu_traction"), causality="derivative")
+    (arr,) = [a for a in ext if a.expr.atoms(ImplicitRoot)]
+    assert arr.causality == "derivative" and arr.derivative_order == 3
+    ev = compile_residuals(ext, names=[arr.name])
+    df = simulate_frame("emu_traction")
+    r0 = evaluate_residuals(ev, df, scale=True)
+    assert not np.isnan(r0.values).any()
+    floor = relative(r0)[0]
+    assert floor < 1e-6
+    scale = r0.scale.max(axis=0)[0]
+    moved = {}
+    for fault, kind in [("wheel.mu_0", "parameter"), ("wheel.r", "parameter"),
+                        ("wheel.J_w", "parameter"), ("gear.k_mesh", "parameter"),
+                        ("gear.c_mesh", "parameter"), ("car.M_c", "parameter"),
+                        ("w_m", "sensor"), ("v", "sensor"), ("w_w", "sensor"),
+                        ("motor.Rr", "parameter")]:
+        rf = evaluate_residuals(ev, _inject("emu_traction", fault, kind, df, None, 3.0))
+        change = np.quantile(np.abs(rf.values - r0.values)[:, 0], 0.99) / scale
+        moved[fault] = bool(change > 30 * floor)
+        assert (fault in arr.faults) == moved[fault], (fault, change / floor)
+    assert moved["wheel.mu_0"] and not moved["w_w"] and not moved["motor.Rr"]
+
+
+def test_implicit_root_values_derivative_and_no_root():
+    """An implicit root solves its equation sample by sample, has the implicit-function
+    derivative, is the same function when built twice, and is NaN where the equation has
+    no root (atan(x) = a has none for |a| >= pi/2), never a wrong number."""
+    from bg_core.dbg import implicit_root
+
+    x, a = sympy.symbols("x a")
+    g = sympy.atan(x) - a
+    r = implicit_root("x", g, x)
+    assert r == implicit_root("x", g, x)
+    f = sympy.lambdify([a], r, modules="numpy")
+    vals = f(np.array([-1.2, 0.0, 0.5, 1.5, 2.0]))
+    np.testing.assert_allclose(vals[:4], np.tan([-1.2, 0.0, 0.5, 1.5]), rtol=1e-10)
+    assert np.isnan(vals[4])
+    d = sympy.lambdify([a], sympy.diff(r, a), modules="numpy")(np.array([0.5]))
+    np.testing.assert_allclose(d, 1 + np.tan(0.5) ** 2, rtol=1e-10)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from bg_core.arr import derive_arrs, extended_arrs
+from bg_core.dbg import ImplicitRoot
 from bg_core.fsm import fault_signature_matrix
 from bg_core.interop.fdt import fdt_analysis, fdt_model, isolability_from_fsm, to_fdt
 from bg_core.placement import place_sensors
@@ -147,26 +148,33 @@ def test_detectability_equals_the_toolbox(name):
 @pytest.mark.parametrize("name", WITH_ARRS)
 def test_extended_set_reaches_the_toolbox_isolability(name):
     """The extended residual set (one residual per MSO set, or an isolating selection of
-    them for large redundancies) reaches the toolbox's mixed-causality isolability on
-    every shipped model; in derivative causality it equals the toolbox's too, except on
-    the EMU drive, where the toolbox also separates the wheel-speed sensor from the
-    wheel, gear and car faults: that needs the creep law inverted for the wheel speed
-    that modulates it, which has no closed form, so we never claim more than the
-    toolbox (no pair isolable for us and not for it)."""
+    them for large redundancies) equals the toolbox's isolability on every shipped model,
+    in mixed and in derivative causality (Frisk et al. 2012).
+
+    On the EMU drive the derivative-causality separation of the wheel-speed sensor from
+    the wheel, gear and car faults comes from one MSO set: with the w_w sensor removed,
+    the toolbox's derivative-causal M+ is the wheelset, gearbox and car relations with the
+    motor- and train-speed sensors (27 relations, 26 unknowns).  Its only derivative
+    computation finds the creep force from the car's equation of motion and then the
+    wheel speed from the creep law, an algebraic loop with the wheel transformer, the
+    contact balance and the wheel inertia's storage law (any other route integrates the
+    mesh twist or the wheel momentum).  The law has no closed-form inverse, so the loop
+    is torn: the creep velocity is the law's implicit root (``root_f_b33_...``, solved
+    numerically), and the residual sits at the mesh stiffness's rate relation."""
     dbg, ex, an, _ = _export(name)
     ext = fault_signature_matrix(extended_arrs(dbg), signature="structural")
     assert np.array_equal(isolability_from_fsm(ext, ex.faults), an["mixed"].im)
-    der = fault_signature_matrix(extended_arrs(dbg, causality="derivative"),
-                                 signature="structural")
-    ours = isolability_from_fsm(der, ex.faults)
-    theirs = an["der"].im
-    assert np.all(ours >= theirs)
-    gap = {(ex.faults[i], ex.faults[j]) for i, j in zip(*np.nonzero(ours != theirs),
-                                                        strict=True)}
+    arrs = extended_arrs(dbg, causality="derivative")
+    der = fault_signature_matrix(arrs, signature="structural")
+    assert np.array_equal(isolability_from_fsm(der, ex.faults), an["der"].im)
     if name == "emu_traction":
-        assert gap and {j for _, j in gap} == {"w_w"}
+        (creep,) = [a for a in arrs if a.expr.atoms(ImplicitRoot)]
+        assert creep.source == "gear.K_m" and "w_w" not in creep.structural_faults
+        assert {"wheel.mu_0", "gear.k_mesh", "car.M_c", "w_m", "v"} <= set(creep.faults)
+        (root,) = {type(r) for r in creep.expr.atoms(ImplicitRoot)}
+        assert root.__name__.startswith("root_f_b33_")
     else:
-        assert not gap
+        assert not any(a.expr.atoms(ImplicitRoot) for a in arrs)
 
 
 def test_base_set_isolability_is_the_toolbox_on_the_same_arrs():
