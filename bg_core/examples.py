@@ -15,6 +15,8 @@ EXAMPLES = {
     "two_inertias": "Two rigidly coupled inertias, derivative causality (G.3 b)",
     "parallel_resistors": "Source on parallel resistors, no state (G.3 c)",
     "series_resistors": "Series resistors, algebraic loop (G.3 d)",
+    "three_tank": ("Three tanks in series (Frisk et al. 2012, the Fault Diagnosis Toolbox's "
+                   "example); derive its ARRs with unknown_inputs=['q0']"),
 }
 
 
@@ -64,6 +66,12 @@ def load_example(name: str) -> BondGraph:
     --------
     >>> load_example("dc_motor").name
     'dc_motor'
+    >>> tanks = load_example("three_tank")
+    >>> sorted(tanks.sensors), list(tanks.inputs)
+    (['y1', 'y2', 'y3'], ['q0'])
+    >>> from bg_core.arr import derive_arrs
+    >>> [a.source for a in derive_arrs(tanks, unknown_inputs=["q0"])]
+    ['T2', 'T3']
     """
     return load_model(example_path(name))
 
