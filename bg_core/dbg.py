@@ -1856,7 +1856,8 @@ def diagnostic_bond_graph(
     unknown_inputs : sequence of str
         Inputs whose value the diagnoser does not know (a disturbance, or a source that a
         sensor measures instead).  They become unknown variables; each one that a
-        sensor makes computable costs one ARR.
+        sensor makes computable costs one ARR.  Inputs the model declares
+        ``known = false`` are unknown in any case.
     causality : str
         ``"mixed"`` (default): preferred derivative causality, with integral causality
         (and observers) only where no derivative or algebraic step computes a variable.
@@ -1894,7 +1895,9 @@ def diagnostic_bond_graph(
         raise StructuralError(
             f"causality must be 'mixed' or 'derivative', found {causality!r}")
     chosen = _select_sensors(bg, sensors)
-    m = _build_model(bg, chosen, unknown_inputs)
+    declared = [n for n, u in bg.inputs.items() if not u.known]
+    unknown = [*declared, *(u for u in unknown_inputs if u not in declared)]
+    m = _build_model(bg, chosen, unknown)
     return _make_dbg(bg, m, causality)
 
 

@@ -162,12 +162,17 @@ class Input:
         Unit, for display.
     text : str
         The expression as written.
+    known : bool
+        False for an input the diagnosis must treat as unknown (a disturbance, or a flow
+        that only a sensor gives): its expression is still used for simulation, but the
+        ARRs eliminate it (``known = false`` in the model file).
     """
 
     name: str
     expr: sympy.Expr
     unit: str | None = None
     text: str = ""
+    known: bool = True
 
 
 @dataclass(frozen=True, slots=True)

@@ -206,9 +206,13 @@ class _Loader:
                 spec = {"expr": spec}
             if not isinstance(spec, dict) or "expr" not in spec:
                 raise _fail(w, f"expected an expression string or a table with 'expr', found {spec!r}")
-            bad = sorted(set(spec) - {"expr", "unit", "description"})
+            bad = sorted(set(spec) - {"expr", "unit", "description", "known"})
             if bad:
-                raise _fail(w, f"unknown key {bad[0]!r} (expected expr, unit, description)")
+                raise _fail(w, f"unknown key {bad[0]!r} (expected expr, unit, description, "
+                               "known)")
+            if not isinstance(spec.get("known", True), bool):
+                raise _fail(w, f"key 'known': expected true or false, found "
+                               f"{spec['known']!r}")
             if (p + name) in self.flat.params:
                 raise _fail(w, "a parameter has the same name")
             self.flat.inputs[p + name] = (spec, w, scope)
@@ -401,7 +405,8 @@ class _Loader:
             names = self._scope(scope, {k: v for k, v in all_syms.items()
                                         if k in bg.parameters or k in resolved or k == "t"})
             expr = self._expr(spec["expr"], names, w)
-            bg.add_input(Input(name, expr, spec.get("unit"), str(spec["expr"])))
+            bg.add_input(Input(name, expr, spec.get("unit"), str(spec["expr"]),
+                               bool(spec.get("known", True))))
         for name, (p, spec, w) in flat.elements.items():
             bg.add(self._element(name, p, spec, w, all_syms))
         for bname, t, h, w in flat.bonds:

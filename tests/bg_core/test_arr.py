@@ -173,6 +173,25 @@ def test_unknown_input_costs_one_arr():
     assert unknown.structural_redundancy == 2
 
 
+def test_an_input_declared_unknown_in_the_model_file_is_eliminated():
+    """``known = false`` on an input in the model file is the same as passing it in
+    ``unknown_inputs``: the three-tank with q0 declared unknown has the two ARRs of
+    Frisk et al. 2012, and naming it again on the call changes nothing."""
+    from bg_core.io import loads_model
+
+    text = (MODEL_DIR / "three_tank.toml").read_text()
+    old = 'q0 = { expr = "Q0*(1 + 0.5*sin(0.7*t))", unit = "1" }'
+    assert old in text
+    bg = loads_model(text.replace(old, old[:-2] + ", known = false }"))
+    assert not bg.inputs["q0"].known and model("three_tank").inputs["q0"].known
+    declared = derive_arrs(bg)
+    passed = derive_arrs(model("three_tank"), unknown_inputs=["q0"])
+    assert [a.name for a in declared] == [a.name for a in passed]
+    assert all(sympy.simplify(a.expr - b.expr) == 0 for a, b in zip(declared, passed,
+                                                                      strict=True))
+    assert [a.name for a in derive_arrs(bg, unknown_inputs=["q0"])] == [a.name for a in passed]
+
+
 def test_algebraic_loop_is_solved():
     """The series resistors (REFERENCES G.3 d) with a current sensor: the loop
     f = (E - R2 f)/R1 is solved, giving one ARR E - (R1 + R2) i = 0."""

@@ -35,6 +35,8 @@ GOOD = textwrap.dedent("""
 """)
 
 CASES = [
+    ("input 'known' not a boolean", GOOD.replace('U = "1"\n', 'U = { expr = "1", known = "no" }\n'),
+     ModelFileError, r"input 'U': key 'known': expected true or false, found 'no'"),
     ("malformed TOML", "bonds = [\"U -> j\"\n[elements", ModelFileError, r"malformed TOML"),
     ("unknown element type", GOOD.replace('type = "R"', 'type = "Q"'), ModelFileError,
      r"element 'R': unknown type 'Q'"),
