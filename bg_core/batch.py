@@ -508,7 +508,7 @@ def _segments(eqs: StateEquations, P: np.ndarray, changes: Any, t0: float, t_end
             lst.append((tc, p.copy()))
         segs.append(lst)
     S = 1 + max((len(x) for x in segs), default=0)
-    segt = np.full((n, S), t_end)
+    segt = np.full((n, S), float(t_end), dtype=np.float64)
     segp = np.zeros((n, S, max(npar, 1)))
     nseg = np.ones(n, dtype=np.int32)
     for s in range(n):
@@ -829,6 +829,11 @@ def simulate_batch(
     """
     kernel = eqs if isinstance(eqs, BatchKernel) else compile_batch(eqs)
     e = kernel.eqs
+    try:  # integers (t_end=2) would make integer segment arrays for a double kernel
+        t_start, t_end = float(t_start), float(t_end)
+    except (TypeError, ValueError):
+        raise SimulationError(f"model {e.name!r}: t_start and t_end must be numbers, found "
+                              f"{t_start!r} and {t_end!r}") from None
     if not (math.isfinite(t_end) and math.isfinite(t_start)) or t_end <= t_start:
         raise SimulationError(f"model {e.name!r}: t_end must be a finite number greater than "
                               f"t_start ({t_start}), found {t_end}")

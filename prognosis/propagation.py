@@ -303,6 +303,7 @@ def propagation_dag(
     variables: Sequence[str] | Mapping[str, str] | None = None,
     max_paths: int = 20,
     signature: str = "analytical",
+    fsm_edges: bool = False,
 ) -> nx.DiGraph:
     """Build the fault-propagation DAG from the causal paths of the diagnostic bond graph.
 
@@ -331,6 +332,15 @@ def propagation_dag(
     signature : str
         ``"analytical"`` (default) or ``"structural"``: the FSM whose marks select the
         (fault, ARR) pairs (:func:`bg_core.fsm.fault_signature_matrix`).
+    fsm_edges : bool
+        Also add a direct edge ``c -> r`` (``kind="fsm"``) for every pair the
+        component-level FSM marks, when the paths did not already give one (REFERENCES
+        C.1, item 2: the FSM is the parent set of the two-layer network).  The ancestor
+        relation is unchanged; what changes is that a residual's CPD conditions on the
+        component itself and not only on the coarse low/normal/high states of the
+        variables between them, which a small parameter fault often leaves "normal"
+        while the residual already fires.  This is the structure a learned network
+        needs; the paths through variables stay for the propagation story.
 
     Returns
     -------
@@ -499,6 +509,13 @@ def propagation_dag(
             dag.add_edge(c, r)
             support(c, r, "direct", None, 0, 0, "")
         edges[(c, r)].faults[:] = [x for x in edges[(c, r)].faults if x]
+    if fsm_edges:
+        for c in components:
+            for r in residuals:
+                if r in marks[c] and not dag.has_edge(c, r):
+                    dag.add_edge(c, r)
+                    support(c, r, "fsm", None, 0, 0, "")
+                    edges[(c, r)].faults[:] = [x for x in edges[(c, r)].faults if x]
 
     # the ancestor relation must be the component-level FSM, by construction
     got = component_signatures(_with_layers(dag, layer_of))

@@ -581,3 +581,15 @@ def test_warnings_are_errors_here():
         simulate_batch(kernel_of("series_rlc"), [{"C": 0.0}], 0.1)
     assert issubclass(BondGraphWarning, UserWarning)
     assert issubclass(SimulationError, BondGraphError)
+
+
+def test_integer_times_give_the_same_run_as_floats():
+    """``t_end=1`` (an int) once made integer segment arrays handed to the double-precision
+    kernel, and every step collapsed at t = 0; it must equal ``t_end=1.0``."""
+    k = kernel_of("dc_motor")
+    a = simulate_batch(k, None, 1, n_points=11)
+    b = simulate_batch(k, None, 1.0, n_points=11)
+    assert a.success.all() and b.success.all()
+    np.testing.assert_array_equal(a.x, b.x)
+    with pytest.raises(SimulationError, match="must be numbers"):
+        simulate_batch(k, None, "one")

@@ -246,6 +246,23 @@ def test_emu_with_catalogue():
     validate_structure(dag)
 
 
+def test_fsm_edges_make_every_marked_pair_a_parent_and_keep_the_ancestors():
+    """With ``fsm_edges`` each residual's parents include every component the FSM marks
+    for it (REFERENCES C.1 item 2), the paths through variables stay, nothing else is
+    added, and the ancestor relation is still the component-level FSM."""
+    arrs = _arrs("emu_traction")
+    cat = catalogue_from_dict(EMU_CATALOGUE, source="test.toml")
+    plain = propagation_dag(arrs, cat)
+    full = propagation_dag(arrs, cat, fsm_edges=True)
+    assert set(plain.edges) <= set(full.edges)
+    sig = component_signatures(plain)
+    assert component_signatures(full) == sig
+    added = set(full.edges) - set(plain.edges)
+    assert added == {(c, r) for c, rs in sig.items() for r in rs if not plain.has_edge(c, r)}
+    assert added and all(full.edges[e]["kind"] == "fsm" for e in added)
+    validate_structure(full)
+
+
 def test_cycles_are_cut_and_the_fsm_kept():
     """dissertation_emu has loops: e[b23], e[b27], e[b34] are crossed in both orders."""
     arrs = _arrs("dissertation_emu")
