@@ -1261,6 +1261,7 @@ def default_campaign(
     calibration_seed: int | None = None,
     duration: float = 0.5,
     n_points: int = 501,
+    nominal_share: float | None = None,
 ) -> tuple[Campaign, ScenarioEvaluator]:
     """Build a campaign and its calibrated evaluator for a model and a fault catalogue.
 
@@ -1300,6 +1301,10 @@ def default_campaign(
         Window length of a new calibration, s.
     n_points : int
         Samples per window of a new calibration.
+    nominal_share : float, optional
+        Fraction of the ``scenarios`` that are nominal (fault-free), in [0, 1): the
+        network learns its false-alarm rates from them.  Default: one Monte Carlo cell
+        per operating point, like every fault cell.
 
     Returns
     -------
@@ -1348,10 +1353,20 @@ def default_campaign(
         else:
             cells = len(ops) * (1 + len(cat.faults) * severities_per_fault * n_onsets)
             n_monte_carlo = max(1, round(scenarios / cells))
+    nominal_mc = None
+    if nominal_share is not None:
+        if not (isinstance(nominal_share, int | float) and 0.0 <= nominal_share < 1.0):
+            raise CampaignError(f"nominal_share must be in [0, 1), found {nominal_share!r}")
+        if scenarios is None:
+            raise CampaignError("nominal_share needs scenarios (the campaign size)")
+        nominal_mc = max(1, round(nominal_share * scenarios / len(ops)))
+        faulty = len(ops) * len(cat.faults) * severities_per_fault * n_onsets
+        n_monte_carlo = max(1, round((1.0 - nominal_share) * scenarios / max(faulty, 1)))
     campaign = build_campaign(
         setup.bg.parameters, setup.sensors, cat, n_monte_carlo=n_monte_carlo,
         severities_per_fault=severities_per_fault, seed=seed, double_faults=double_faults,
-        onset=onset, operating_points=ops, sensor_noise=noise)
+        onset=onset, operating_points=ops, sensor_noise=noise,
+        nominal_monte_carlo=nominal_mc)
     return campaign, ScenarioEvaluator(str(Path(model).resolve()), calibration)
 
 

@@ -32,6 +32,7 @@ from prognosis.network import PrognosisNetwork
 
 __all__ = [
     "DEFAULT_HORIZON_HOURS",
+    "NOMINAL_SHARE",
     "DiagnosisSystem",
     "failure_rates",
     "held_out_catalogue",
@@ -44,6 +45,10 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+#: Share of nominal (fault-free) scenarios in the main job's campaigns: the network learns
+#: its false-alarm rates from them, and the held-out false-alarm rate is measured on them.
+NOMINAL_SHARE: float = 0.15
 
 #: Prior horizon when neither the caller nor the catalogue gives one: one year of
 #: operation (8,760 h).
@@ -253,7 +258,7 @@ def system_from_campaign(
     # the stored spec is frozen (tuples, read-only mappings): thaw it to plain data
     catalogue = catalogue_from_dict(_thaw(result.spec["catalogue"]),
                                     source=f"{result.out_dir}/campaign.json")
-    dag = propagation_dag(arrs, catalogue)
+    dag = propagation_dag(arrs, catalogue, fsm_edges=True)
     horizon = horizon_hours if horizon_hours is not None else (
         catalogue.horizon_hours or DEFAULT_HORIZON_HOURS)
     if isinstance(network, PrognosisNetwork):
@@ -533,13 +538,14 @@ def run_main_job(
     say(f"model {bg.name!r}: preparing the training campaign (ARRs, compiled kernel, "
         "thresholds from nominal runs)")
     train_c, train_ev = default_campaign(model_path, catalogue, scenarios=train_scenarios,
-                                         seed=seed, severities_per_fault=levels)
+                                         seed=seed, severities_per_fault=levels,
+                                         nominal_share=NOMINAL_SHARE)
     timings["prepare"] = time.perf_counter() - t0
     held = held_out_catalogue(catalogue, levels)
     ops = HELD_OUT_OPERATING_POINTS if bg.name == "emu_traction" else None
     test_c, test_ev = default_campaign(model_path, held, scenarios=test_scenarios,
                                        seed=seed + 1, severities_per_fault=levels - 1,
-                                       operating_points=ops,
+                                       operating_points=ops, nominal_share=NOMINAL_SHARE,
                                        calibration=train_ev.calibration)
     runs = {}
     for name, (camp, ev) in {"train": (train_c, train_ev), "test": (test_c, test_ev)}.items():

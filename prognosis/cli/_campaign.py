@@ -34,6 +34,9 @@ def register(sub: Any) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler address (tcp://host:port) instead of local workers")
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
+    p.add_argument("--nominal-share", type=float, default=0.15, metavar="F",
+                   help="fraction of nominal (fault-free) scenarios (default 0.15): the "
+                        "network learns its false-alarm rates from them")
     p.add_argument("--held-out", action="store_true",
                    help="build the held-out variant: severities between the trained ones "
                         "and the other operating points")
@@ -91,6 +94,8 @@ def _campaign(args: argparse.Namespace) -> int:
     from prognosis.pipeline import held_out_catalogue
 
     _positive(args.scenarios, "--scenarios")
+    if not 0.0 <= args.nominal_share < 1.0:
+        raise DataError(f"--nominal-share {args.nominal_share}: expected a fraction in [0, 1)")
     if args.workers is not None and args.workers < 0:
         raise DataError(f"--workers {args.workers}: expected 0 or more")
     if args.seed < 0:
@@ -128,7 +133,7 @@ def _campaign(args: argparse.Namespace) -> int:
         severities_per_fault=_SEVERITIES - 1 if args.held_out else _SEVERITIES,
         operating_points=ops if ops is not None else (
             TRACTION_OPERATING_POINTS if traction else None),
-        calibration=calibration)
+        calibration=calibration, nominal_share=args.nominal_share)
     if not quiet:
         say(f"{len(campaign.scenarios)} scenarios into {args.out}")
     result = run_campaign(campaign, evaluator, args.out, workers=args.workers,
