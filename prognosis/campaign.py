@@ -79,6 +79,8 @@ __all__ = [
     "STATUS_OK",
     "STATUS_FAILED",
     "LABEL_COLUMNS",
+    "PRELOAD_ENV",
+    "warm_up_workers",
     "OperatingPoint",
     "FaultInjection",
     "FaultScenario",
@@ -1231,10 +1233,71 @@ class _LostChunk(CampaignError):
     """The infrastructure lost a chunk (a worker died); the run stops after storing the rest."""
 
 
+#: Environment variable through which a forkserver learns the models to set up before it
+#: forks workers (read by :mod:`prognosis._preload`).
+PRELOAD_ENV = "BG_PROGNOSIS_PRELOAD"
+
+
+def _start_method(mp_context: str, preload: Sequence[str]) -> Any:
+    """The multiprocessing context of local workers, warmed up when the evaluator can be.
+
+    With ``"auto"``: the forkserver where the platform has one, else spawn.  A forkserver
+    imports :mod:`prognosis._preload` once, which sets up the evaluator's models (sympy
+    derivation, residual compilation, kernel) in the server; every worker then forks
+    from it with the setup done instead of repeating it (about 3 s per worker for the
+    EMU drive).  The server lives as long as this process and serves later campaigns
+    too; a model it did not preload is set up by each worker as before.
+    """
+    methods = multiprocessing.get_all_start_methods()
+    method = mp_context
+    if mp_context == "auto":
+        method = "forkserver" if "forkserver" in methods else "spawn"
+    ctx = multiprocessing.get_context(method)
+    if method == "forkserver" and preload:
+        known = [p for p in os.environ.get(PRELOAD_ENV, "").split(os.pathsep) if p]
+        os.environ[PRELOAD_ENV] = os.pathsep.join([*known, *(p for p in preload
+                                                             if p not in known)])
+        ctx.set_forkserver_preload(["prognosis._preload"])
+    return ctx
+
+
+def warm_up_workers(models: Sequence[str], *, mp_context: str = "auto") -> bool:
+    """Start the workers' forkserver now and let it set the models up in the background.
+
+    :func:`run_campaign` does this on its first local run anyway; calling it early (before
+    a long single-core step such as a calibration) lets the server's setup run on another
+    core in the meantime.
+
+    Parameters
+    ----------
+    models : sequence of str
+        Model file paths to set up in the server (:mod:`prognosis._preload`).
+    mp_context : {"auto", "spawn", "forkserver"}
+        As in :func:`run_campaign`; nothing happens with ``"spawn"``.
+
+    Returns
+    -------
+    bool
+        True if a forkserver is running (or was started) with the models to preload.
+
+    Examples
+    --------
+    >>> warm_up_workers([], mp_context="spawn")
+    False
+    """
+    ctx = _start_method(mp_context, tuple(models))
+    if ctx.get_start_method() != "forkserver" or not models:
+        return False
+    from multiprocessing import forkserver
+
+    forkserver.ensure_running()
+    return True
+
+
 class _LocalBackend:
-    def __init__(self, workers: int, mp_context: str) -> None:
+    def __init__(self, workers: int, mp_context: str, preload: Sequence[str] = ()) -> None:
         self.pool = cf.ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context(mp_context)
+            max_workers=workers, mp_context=_start_method(mp_context, preload)
         )
         self.slots = 2 * workers
 
@@ -1353,7 +1416,7 @@ def run_campaign(
     progress: bool = True,
     overwrite: bool = False,
     evaluator: Mapping[str, Any] | None = None,
-    mp_context: str = "spawn",
+    mp_context: str = "auto",
 ) -> CampaignResult:
     """Evaluate a campaign's scenarios and store one Parquet part per finished chunk.
 
@@ -1397,8 +1460,11 @@ def run_campaign(
     evaluator : mapping or None
         JSON-able description of the simulator settings (version, solver, thresholds),
         stored in ``campaign.json`` and required to match on resume.
-    mp_context : {"spawn", "forkserver"}
+    mp_context : {"auto", "spawn", "forkserver"}
         Start method of local workers ("fork" is refused: unsafe with threads).
+        ``"auto"`` (default): a forkserver where the platform has one, else spawn.  An
+        ``evaluate_chunk`` with a ``preload_models`` attribute (model paths) has them
+        set up once in the forkserver, so that workers start warm.
 
     Returns
     -------
@@ -1444,9 +1510,10 @@ def run_campaign(
         raise CampaignError(
             f"run_campaign: give workers ({workers!r}) or scheduler ({scheduler!r}), not both"
         )
-    if mp_context not in ("spawn", "forkserver"):
+    if mp_context not in ("auto", "spawn", "forkserver"):
         raise CampaignError(
-            f"run_campaign: mp_context must be 'spawn' or 'forkserver', found {mp_context!r}"
+            f"run_campaign: mp_context must be 'auto', 'spawn' or 'forkserver', found "
+            f"{mp_context!r}"
         )
     if not callable(evaluate_chunk):
         raise CampaignError(
@@ -1524,7 +1591,8 @@ def _execute(
         backend = _SerialBackend()
     else:
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-        backend = _LocalBackend(min(workers or cores or 1, len(chunks)), mp_context)
+        preload = tuple(str(p) for p in getattr(evaluate_chunk, "preload_models", ()) or ())
+        backend = _LocalBackend(min(workers or cores or 1, len(chunks)), mp_context, preload)
     bar = tqdm(
         total=n_total,
         initial=n_done,

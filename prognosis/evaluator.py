@@ -91,6 +91,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from os import PathLike
@@ -123,6 +124,7 @@ __all__ = [
     "calibrate",
     "with_references",
     "default_sensor_noise",
+    "prime_start_states",
     "default_campaign",
     "training_table",
 ]
@@ -607,6 +609,96 @@ def _reference(setup: _Setup, st: _Settings, profile: str, t_start: float,
     )
     setup.references[memo] = ref
     return ref
+
+
+def prime_start_states(
+    model: str | PathLike[str],
+    operating_points: Iterable[OperatingPoint],
+    *,
+    profiles: Mapping[str, float] = PROFILES,
+    include_rated: bool = True,
+    workers: int | None = None,
+) -> int:
+    """Run the reference start-ups of several operating points at once, in threads.
+
+    Every operating point needs the state its window starts from: a tight-tolerance run
+    with nominal parameters from standstill to the window start (up to 40 s of model
+    time for the cruise profile, a few seconds of wall time each).  One by one, the
+    training and held-out operating points of the traction drive cost about 35 s;
+    here the runs that share a start time go as lanes of one batch call, and the calls
+    run in parallel threads (the compiled kernel releases the GIL), which the later
+    :func:`calibrate`, :func:`default_sensor_noise` and :func:`with_references` calls
+    then find in this process's cache.
+
+    Parameters
+    ----------
+    model : str or path-like
+        The model file.
+    operating_points : iterable of OperatingPoint
+        Operating points whose start states to compute.
+    profiles : mapping of str to float
+        Window start per profile.
+    include_rated : bool
+        Also the rated load (load factor 1) of every profile used, which
+        :func:`default_sensor_noise` needs.
+    workers : int, optional
+        Threads (default: one per core).
+
+    Returns
+    -------
+    int
+        Number of start states computed (those already cached are skipped).
+
+    Raises
+    ------
+    CampaignError
+        On an unknown profile or a failed reference run.
+
+    Examples
+    --------
+    >>> from bg_core.io import MODEL_DIR
+    >>> prime_start_states(MODEL_DIR / "dc_motor.toml", [OperatingPoint()])  # t = 0: none
+    0
+    """
+    import concurrent.futures as cf
+
+    from bg_core.batch import simulate_batch
+
+    setup = _setup(model)
+    load_param = _load_param(setup, LOAD_PARAMETER)
+    st = _Settings(0.5, 2, 0.0, 0.5, load_param, 1e-6, 1e-6, "auto", 1, 1_000_000)
+    wanted: dict[float, set[float]] = {}
+    for op in operating_points:
+        t0 = _profile_start(op.profile, profiles)
+        if t0 > 0:
+            wanted.setdefault(t0, set()).add(float(op.load_factor))
+            if include_rated:
+                wanted[t0].add(1.0)
+    jobs = []
+    for t0, loads in sorted(wanted.items(), reverse=True):
+        todo = sorted(lf for lf in loads if ("x0", t0, lf, load_param) not in setup.references)
+        if todo:
+            jobs.append((t0, todo))
+
+    def run(job: tuple[float, list[float]]) -> tuple[float, list[float], Any]:
+        t0, loads = job
+        p = np.stack([_nominal_vector(setup, st, lf, "start state") for lf in loads])
+        return t0, loads, simulate_batch(setup.kernel, p, t0, n_points=2,
+                                         rtol=_REFERENCE_RTOL, atol=_REFERENCE_ATOL,
+                                         workers=1, max_steps=50_000_000)
+
+    n_threads = max(1, min(len(jobs), workers or os.cpu_count() or 1))
+    done = 0
+    with cf.ThreadPoolExecutor(n_threads) as pool:
+        for t0, loads, r in pool.map(run, jobs):
+            for k, lf in enumerate(loads):
+                if not r.success[k]:
+                    raise CampaignError(f"model {setup.name!r}: the reference run to t = "
+                                        f"{t0:g} s at load {lf:g} failed ({r.message[k]})")
+                setup.references[("x0", t0, lf, load_param)] = Reference(
+                    "", lf, tuple(float(v) for v in r.x[k, -1]), {}, {})
+                done += 1
+    return done
 
 
 def _settle_index(t: np.ndarray, settle: float) -> int:
@@ -1153,6 +1245,22 @@ class ScenarioEvaluator:
             data[f"{v}:dev"] = dev[i]
             data[f"{v}:state"] = state[i]
         return pd.DataFrame(data, columns=self.columns())
+
+    @property
+    def preload_models(self) -> tuple[str, ...]:
+        """Model files a campaign's forkserver sets up once before forking workers.
+
+        Returns
+        -------
+        tuple of str
+            The model path (see :func:`prognosis.campaign.run_campaign`).
+
+        Examples
+        --------
+        >>> ScenarioEvaluator.preload_models.__doc__.split(".")[0]
+        "Model files a campaign's forkserver sets up once before forking workers"
+        """
+        return (str(self.model_path),)
 
     def record(self) -> dict[str, Any]:
         """The JSON-able description for ``run_campaign(evaluator=...)``.

@@ -890,6 +890,7 @@ def propagation_paths(
     engine: Engine = "pyagrum",
     soft_evidence: Mapping[str, Any] | None = None,
     max_paths: int = 100_000,
+    prefer_variables: bool = False,
 ) -> pd.DataFrame:
     """Rank the fault-propagation paths that explain the alarms.
 
@@ -928,6 +929,13 @@ def propagation_paths(
     max_paths : int, optional
         Refuse to score more paths than this (the number of paths in a DAG can grow
         exponentially with its depth).
+    prefer_variables : bool, optional
+        Leave out a direct path ``c -> r`` when ``c`` also reaches ``r`` through
+        variable nodes.  A network whose residuals have their components as direct
+        parents besides the variables (the FSM edges of
+        :func:`prognosis.propagation.propagation_dag`) would otherwise rank the direct
+        path first every time (its probability is ``P(c faulty | e)``, an upper bound of
+        every longer path), hiding the propagation story.
 
     Returns
     -------
@@ -981,6 +989,9 @@ def propagation_paths(
     rows: list[tuple[float, int, str, str, str, str]] = []
     if alarmed:
         paths = _enumerate_paths(net, set(alarmed), hard, max_paths)
+        if prefer_variables:
+            indirect = {(p[0], p[-1]) for p in paths if len(p) > 2}
+            paths = [p for p in paths if len(p) > 2 or (p[0], p[-1]) not in indirect]
         for order, path in enumerate(paths):
             probability, states = score(path[:-1])
             if probability <= 0.0:

@@ -535,6 +535,17 @@ def run_main_job(
     except OSError as err:
         raise CampaignError(f"{out}: cannot create the report folder ({err.strerror})") from None
     levels = 3
+    from prognosis.campaign import warm_up_workers
+    from prognosis.evaluator import TRACTION_OPERATING_POINTS, prime_start_states
+
+    traction = bg.name == "emu_traction"
+    if scheduler is None and workers != 0:
+        # the forkserver sets the model up on the other core while this one calibrates
+        warm_up_workers([str(model_path.resolve())])
+    if traction:
+        say("start states of the operating points (reference start-ups from standstill)")
+        prime_start_states(model_path, [*TRACTION_OPERATING_POINTS,
+                                        *HELD_OUT_OPERATING_POINTS])
     say(f"model {bg.name!r}: preparing the training campaign (ARRs, compiled kernel, "
         "thresholds from nominal runs)")
     train_c, train_ev = default_campaign(model_path, catalogue, scenarios=train_scenarios,
@@ -542,7 +553,7 @@ def run_main_job(
                                          nominal_share=NOMINAL_SHARE)
     timings["prepare"] = time.perf_counter() - t0
     held = held_out_catalogue(catalogue, levels)
-    ops = HELD_OUT_OPERATING_POINTS if bg.name == "emu_traction" else None
+    ops = HELD_OUT_OPERATING_POINTS if traction else None
     test_c, test_ev = default_campaign(model_path, held, scenarios=test_scenarios,
                                        seed=seed + 1, severities_per_fault=levels - 1,
                                        operating_points=ops, nominal_share=NOMINAL_SHARE,
@@ -567,7 +578,8 @@ def run_main_job(
     t = time.perf_counter()
     example = example_pattern(system.network, runs["test"])
     diag = diagnose(system.network, example["evidence"])
-    paths = propagation_paths(system.network, example["evidence"], top=5)
+    paths = propagation_paths(system.network, example["evidence"], top=5,
+                              prefer_variables=True)
     index, accuracy = report_from_directory(runs["train"], out, test=runs["test"],
                                             examples=[example["evidence"]], system=system,
                                             progress=progress)

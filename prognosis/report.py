@@ -859,7 +859,8 @@ def _examples_section(
         )))
         try:
             d = diagnose(network, pattern)
-            paths = propagation_paths(network, pattern, top=_TOP_PATHS)
+            paths = propagation_paths(network, pattern, top=_TOP_PATHS,
+                                      prefer_variables=True)
         except InferenceError as err:
             sub.items.append(_Text(f"Not diagnosable: {_one_line(err)}"))
             continue

@@ -47,6 +47,9 @@ def register(sub: Any) -> None:
     p = sub.add_parser("paths", help="rank the fault-propagation paths that explain alarms")
     _network_args(p)
     p.add_argument("--top", type=int, default=10, help="number of paths (default 10)")
+    p.add_argument("--all-paths", action="store_true",
+                   help="also list a direct component -> residual path when the component "
+                        "reaches that residual through variables too")
     add_format(p)
     p.set_defaults(func=_paths)
 
@@ -193,7 +196,8 @@ def _paths(args: argparse.Namespace) -> int:
     net = _load(args.network)
     table = propagation_paths(net, parse_evidence(args.evidence), top=args.top,
                               engine=args.engine,
-                              soft_evidence=parse_soft_evidence(args.soft) or None)
+                              soft_evidence=parse_soft_evidence(args.soft) or None,
+                              prefer_variables=not args.all_paths)
     records = table.to_dict(orient="records")
     if args.format == "json":
         emit({"evidence": parse_evidence(args.evidence), "paths": records})

@@ -609,7 +609,8 @@ def test_a_live_lock_refuses_a_second_run_and_a_stale_one_is_taken_over(campaign
         ({"chunk_size": 0}, r"chunk_size must be a positive integer, found 0"),
         ({"workers": -1}, r"workers must be None or an integer >= 0, found -1"),
         ({"workers": 2, "scheduler": "tcp://127.0.0.1:1"}, r"give workers \(2\) or scheduler"),
-        ({"mp_context": "fork"}, r"mp_context must be 'spawn' or 'forkserver', found 'fork'"),
+        ({"mp_context": "fork"},
+         r"mp_context must be 'auto', 'spawn' or 'forkserver', found 'fork'"),
         ({"evaluator": {"f": object()}}, r"evaluator must be JSON-able"),
     ],
 )

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+from pathlib import Path
 
 import networkx as nx
 import numpy as np
@@ -258,3 +260,47 @@ def test_chunk_output_columns_and_labels(dc_cal):
     labels = scenarios_frame(camp.scenarios)
     assert list(out["scenario_id"]) == list(labels["scenario_id"])
     assert np.isfinite(out["ARR_j_a:peak"]).all()
+
+
+def test_warm_forkserver_workers_give_the_rows_of_spawned_workers(dc_cal, tmp_path,
+                                                                  monkeypatch):
+    """Workers forked from a forkserver that set the model up once (``preload_models``,
+    the default start) store exactly the rows of freshly spawned workers."""
+    from prognosis.campaign import PRELOAD_ENV, warm_up_workers
+
+    monkeypatch.delenv(PRELOAD_ENV, raising=False)  # restored after the test
+
+    camp, ev = default_campaign(DC, DC_FAULTS, n_monte_carlo=2, severities_per_fault=2, seed=8,
+                                calibration=dc_cal)
+    assert ev.preload_models == (str(Path(DC).resolve()),)
+    assert warm_up_workers(list(ev.preload_models))
+    assert str(Path(DC).resolve()) in os.environ[PRELOAD_ENV].split(os.pathsep)
+    spawned = run_campaign(camp, ev, tmp_path / "s", chunk_size=4, workers=2, progress=False,
+                           evaluator=ev.record(), mp_context="spawn")
+    warm = run_campaign(camp, ev, tmp_path / "w", chunk_size=4, workers=2, progress=False,
+                        evaluator=ev.record(), mp_context="auto")
+    assert warm.n_ok == len(camp.scenarios)
+    pd.testing.assert_frame_equal(warm.frame, spawned.frame, check_exact=True)
+
+
+def test_primed_start_states_equal_the_one_by_one_reference_runs():
+    """prime_start_states runs the start-ups of several loads as lanes of one batch in
+    threads; the states equal those of separate reference runs (same tolerances), and a
+    second call finds them cached."""
+    from bg_core.batch import simulate_batch
+    from prognosis.evaluator import _REFERENCE_ATOL, _REFERENCE_RTOL, _setup, prime_start_states
+
+    short = {"nominal": 0.0, "early": 1.5, "later": 2.0}
+    ops = [OperatingPoint("a", 1.0, "early"), OperatingPoint("b", 1.2, "early"),
+           OperatingPoint("c", 0.8, "later")]
+    assert prime_start_states(EMU, ops, profiles=short) == 4  # (1.5: 1.0, 1.2), (2.0: 0.8, 1.0)
+    assert prime_start_states(EMU, ops, profiles=short) == 0
+    setup = _setup(EMU)
+    k = setup.param_names.index("car.M_c")
+    for t0, lf in [(1.5, 1.2), (2.0, 0.8)]:
+        p = np.array(setup.nominal, dtype=float)
+        p[k] *= lf
+        one = simulate_batch(setup.kernel, p[None, :], t0, n_points=2, rtol=_REFERENCE_RTOL,
+                             atol=_REFERENCE_ATOL, workers=1, max_steps=50_000_000)
+        got = np.asarray(setup.references[("x0", t0, lf, "car.M_c")].x0)
+        np.testing.assert_allclose(got, one.x[0, -1], rtol=1e-9, atol=1e-9)

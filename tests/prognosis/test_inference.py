@@ -414,8 +414,8 @@ def test_mpe_scales_where_the_joint_would_not(builders):
 # ---------------------------------------------------------------------------------------
 
 
-def chain_net():
-    """stator -> torque -> speed -> R1, stator -> R2, bearing -> speed."""
+def chain_net(extra=()):
+    """stator -> torque -> speed -> R1, stator -> R2, bearing -> speed (plus ``extra``)."""
     g = nx.DiGraph(
         [
             ("stator", "torque"),
@@ -423,6 +423,7 @@ def chain_net():
             ("speed", "R1"),
             ("stator", "R2"),
             ("bearing", "speed"),
+            *extra,
         ]
     )
     nx.set_node_attributes(
@@ -495,6 +496,25 @@ def test_propagation_paths_table(oracle):
     pg = propagation_paths(net, evidence, top=None, engine="pgmpy")
     np.testing.assert_allclose(pg["probability"], table["probability"], rtol=0, atol=TOL)
     assert list(pg["path"]) == list(table["path"])
+
+
+def test_prefer_variables_hides_direct_paths_that_duplicate_a_variable_path(oracle):
+    """With FSM edges (stator -> R1 beside stator -> torque -> speed -> R1) the direct path
+    scores P(stator faulty | e) and would always rank first; ``prefer_variables`` drops
+    it, keeps the direct path to R2 (the only one), and leaves the scores unchanged."""
+    net = chain_net(extra=[("stator", "R1")])
+    brute = oracle(net)
+    evidence = {"R1": "1", "R2": "1"}
+    every = propagation_paths(net, evidence, top=None)
+    assert "stator -> R1" in set(every["path"])
+    assert every.iloc[0]["probability"] == pytest.approx(
+        brute.posterior("stator", evidence)[1], abs=TOL)
+    kept = propagation_paths(net, evidence, top=None, prefer_variables=True)
+    assert set(kept["path"]) == set(every["path"]) - {"stator -> R1"}
+    assert list(kept["rank"]) == list(range(1, len(kept) + 1))
+    scores = every.set_index("path")["probability"]
+    for path, p in kept.set_index("path")["probability"].items():
+        assert p == pytest.approx(scores[path], abs=TOL)
 
 
 def test_propagation_paths_errors(tmp_path):

@@ -217,7 +217,7 @@ def test_example_tables_equal_inference(report, setup):
         expected = diagnose(net, pattern).posterior
         pd.testing.assert_frame_equal(posterior, expected, check_dtype=False, rtol=1e-12)
         paths = pd.read_csv(tables / f"example_{i:02d}_paths.csv")
-        want = propagation_paths(net, pattern, top=5)
+        want = propagation_paths(net, pattern, top=5, prefer_variables=True)
         assert list(paths["path"]) == list(want["path"])
         np.testing.assert_allclose(paths["probability"], want["probability"], rtol=1e-12)
 
