@@ -33,6 +33,7 @@ from prognosis.network import PrognosisNetwork
 __all__ = [
     "DEFAULT_HORIZON_HOURS",
     "NOMINAL_SHARE",
+    "DOUBLE_FAULTS",
     "DiagnosisSystem",
     "failure_rates",
     "held_out_catalogue",
@@ -49,6 +50,16 @@ logger = logging.getLogger(__name__)
 #: Share of nominal (fault-free) scenarios in the main job's campaigns: the network learns
 #: its false-alarm rates from them, and the held-out false-alarm rate is measured on them.
 NOMINAL_SHARE: float = 0.15
+
+#: Double faults of the main job on the EMU drive (when the catalogue has these faults):
+#: neighbours on the drive train whose effects meet in the same balances, so that the
+#: network sees some two-fault parent configurations instead of extrapolating them all.
+DOUBLE_FAULTS: tuple[tuple[str, str], ...] = (
+    ("stator_winding", "rotor_bars"),
+    ("bearing_lubrication", "gear_mesh"),
+    ("gear_mesh", "wheel_wear"),
+    ("bearing_lubrication", "wheel_wear"),
+)
 
 #: Prior horizon when neither the caller nor the catalogue gives one: one year of
 #: operation (8,760 h).
@@ -462,8 +473,8 @@ def run_main_job(
     model: str | os.PathLike[str] | None = None,
     faults: str | os.PathLike[str] | None = None,
     *,
-    train_scenarios: int = 4000,
-    test_scenarios: int = 1500,
+    train_scenarios: int = 12000,
+    test_scenarios: int = 4800,
     seed: int = 0,
     workers: int | None = None,
     scheduler: str | None = None,
@@ -548,15 +559,18 @@ def run_main_job(
                                         *HELD_OUT_OPERATING_POINTS])
     say(f"model {bg.name!r}: preparing the training campaign (ARRs, compiled kernel, "
         "thresholds from nominal runs)")
+    names = {f.name for f in catalogue.faults}
+    doubles = [pair for pair in DOUBLE_FAULTS if set(pair) <= names]
     train_c, train_ev = default_campaign(model_path, catalogue, scenarios=train_scenarios,
                                          seed=seed, severities_per_fault=levels,
-                                         nominal_share=NOMINAL_SHARE)
+                                         nominal_share=NOMINAL_SHARE, double_faults=doubles)
     timings["prepare"] = time.perf_counter() - t0
     held = held_out_catalogue(catalogue, levels)
     ops = HELD_OUT_OPERATING_POINTS if traction else None
     test_c, test_ev = default_campaign(model_path, held, scenarios=test_scenarios,
                                        seed=seed + 1, severities_per_fault=levels - 1,
                                        operating_points=ops, nominal_share=NOMINAL_SHARE,
+                                       double_faults=doubles,
                                        calibration=train_ev.calibration)
     runs = {}
     for name, (camp, ev) in {"train": (train_c, train_ev), "test": (test_c, test_ev)}.items():

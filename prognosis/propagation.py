@@ -161,8 +161,19 @@ def _faults(arrs: ARRSet, catalogue: FaultCatalogue | None,
     for f in catalogue.faults:
         grouped.setdefault((f.component, f.target), []).append(f.name)
         kinds[f.target] = "sensor" if f.is_sensor_fault else "parameter"
-    return [_Fault(c, t, tuple(names), kinds[t])
-            for (c, t), names in sorted(grouped.items())]
+    out = []
+    inputs = dbg.bg.inputs
+    for (c, t), names in sorted(grouped.items()):
+        if kinds[t] == "parameter" and t not in rows:
+            # A parameter that only enters through known inputs (the inverter's line
+            # voltage in its command V_ph) reaches the ARRs through those inputs.
+            via = [u for u in dbg.known_inputs if u in rows and u in inputs
+                   and any(sym.name == t for sym in inputs[u].expr.free_symbols)]
+            if via:
+                out.extend(_Fault(c, u, tuple(names), "input") for u in via)
+                continue
+        out.append(_Fault(c, t, tuple(names), kinds[t]))
+    return out
 
 
 def _outputs(arrs: ARRSet) -> dict[str, Any]:

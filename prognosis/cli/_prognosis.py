@@ -30,7 +30,7 @@ def register(sub: Any) -> None:
     p.add_argument("--out", default="prognosis-report", help="report folder "
                    "(default ./prognosis-report)")
     p.add_argument("--scenarios", type=int, default=None, metavar="N",
-                   help="training campaign size (default 4000; the held-out campaign is "
+                   help="training campaign size (default 12000; the held-out campaign is "
                         "about 40 %% of it)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core)")
@@ -60,7 +60,7 @@ def _run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise DataError(f"--out {out}: exists and is not a folder")
     model = model_path_arg(args.model) if args.model is not None else None
-    n_train = args.scenarios or 4000
+    n_train = args.scenarios or 12000
     table = args.format == "table"
     job = run_main_job(out, model, args.faults, train_scenarios=n_train,
                        test_scenarios=max(10, int(0.4 * n_train)), seed=args.seed,

@@ -388,3 +388,21 @@ def test_bad_drawing_input(tmp_path, kwargs, match):
 def test_bad_drawing_suffix(tmp_path):
     with pytest.raises(NetworkSpecificationError, match=r"cannot write 'x.docx'"):
         draw_propagation_dag(_emu_default(), tmp_path / "x.docx")
+
+
+def test_a_parameter_of_a_known_input_reaches_the_arrs_through_that_input():
+    """The inverter's line voltage supply.V_ll appears in no ARR: it enters through the
+    known input supply.V_ph (the V/f command) that the voltage ARRs compare with the
+    measured phase voltages.  A catalogue fault on it therefore gets the FSM row of that
+    input: the three voltage ARRs, and nothing else."""
+    arrs = _arrs("emu_traction")
+    cat = catalogue_from_dict({"faults": {"inverter_output": {
+        "component": "supply", "parameter": "supply.V_ll", "kind": "multiplicative",
+        "severity": [-0.02, -0.002], "failure_rate": 15.0}}}, source="test.toml")
+    dag = propagation_dag(arrs, cat)
+    assert set(dag.successors("supply")) == {"ARR_supply.Se_a", "ARR_supply.Se_b",
+                                             "ARR_supply.Se_c"}
+    assert dag.nodes["supply"]["targets"] == ("supply.V_ph",)
+    fsm = fault_signature_matrix(arrs)
+    row = dict(zip(fsm.residuals, fsm.row("supply.V_ph"), strict=True))
+    assert {r for r, m in row.items() if m} == set(component_signatures(dag)["supply"])
