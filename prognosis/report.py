@@ -813,8 +813,10 @@ def _distribution_section(
     _draw_peaks(rows, key, order, residuals, b.figures / "residual_peaks.png")
     b.figure(sec, "residual_peaks.png",
              f"Peak |r| / threshold after the settle time, by {group_by} (box: quartiles, "
-             "whiskers: 5-95 %, log scale); the red line is the threshold (alarm above it). "
-             "Double faults are left out.")
+             "whiskers: 5-95 %, log scale); the red line is the threshold.  A single sample "
+             "above it is no alarm: the campaign's persistence rule needs several "
+             "consecutive samples above it (see the alarm rates below, and the "
+             "evaluator's settings in campaign.json).  Double faults are left out.")
     alarm_cols = [f"{r}:alarm" for r in residuals if f"{r}:alarm" in rows.columns]
     if alarm_cols:
         alarms = rows[alarm_cols].astype("boolean").astype(float)
@@ -969,7 +971,9 @@ def _draw_bars(
         if markers is not None:
             ax.scatter(ticks, y, marker="|", s=160, linewidths=1.6, color="black", zorder=3,
                        label="prior")
-            ax.legend(loc="lower right", frameon=True, framealpha=0.9)
+            # below the axis label: inside, it would hide the longest bar's value
+            ax.legend(loc="upper right", bbox_to_anchor=(1.0, -0.2), ncol=2, frameon=False,
+                      fontsize="small")
         ax.set_yticks(y)
         ax.set_yticklabels(labels)
         ax.invert_yaxis()
