@@ -51,6 +51,7 @@ __all__ = [
     "NoisyOrFit",
     "fit_noisy_or",
     "noisy_or_cpd",
+    "combine_single_causes",
     "learn_network",
 ]
 
@@ -532,6 +533,75 @@ def _expand_noisy_or(structure: nx.DiGraph, fit: NoisyOrFit) -> TableCPD:
 # ---------------------------------------------------------------------------------------
 
 
+def combine_single_causes(cpd: TableCPD, structure: nx.DiGraph) -> np.ndarray:
+    """Columns of a deviation variable for several abnormal parents, from the single ones.
+
+    For a parent configuration with the set ``A`` of parents in a non-nominal state, let
+    ``b`` be the column with every parent nominal and ``s_a`` the column with only ``a``
+    abnormal (in its state of the configuration).  Each cause independently pushes the
+    variable out of ``normal`` with probability ``q_a = 1 - s_a[normal] / b[normal]``
+    (clipped to [0, 1]), so ``P(normal | A) = b[normal] * prod_a (1 - q_a)`` (a noisy-OR
+    on the nominal state, with ``b`` as the leak); the abnormal mass is shared among the
+    abnormal states in proportion to the causes' own abnormal masses.  Configurations
+    with at most one abnormal parent keep their column.
+
+    Parameters
+    ----------
+    cpd : TableCPD
+        A fitted table of a variable node (columns for every parent configuration).
+    structure : networkx.DiGraph
+        The validated structure (for the nominal states of the parents).
+
+    Returns
+    -------
+    numpy.ndarray
+        The combined table, shape of ``cpd.values``; columns sum to one.
+
+    Examples
+    --------
+    >>> import networkx as nx
+    >>> g = nx.DiGraph([("a", "v"), ("b", "v")])
+    >>> nx.set_node_attributes(g, {"a": "component", "b": "component", "v": "variable"},
+    ...                        "layer")
+    >>> g = validate_structure(g)
+    >>> cols = {("ok", "ok"): [0.05, 0.9, 0.05], ("ok", "faulty"): [0.45, 0.45, 0.1],
+    ...         ("faulty", "ok"): [0.05, 0.45, 0.5], ("faulty", "faulty"): [1/3] * 3}
+    >>> import itertools
+    >>> order = list(itertools.product(("ok", "faulty"), repeat=2))
+    >>> cpd = TableCPD("v", ("low", "normal", "high"), np.array([cols[c] for c in order]).T,
+    ...                parents=("a", "b"), parent_states=(("ok", "faulty"),) * 2)
+    >>> both = combine_single_causes(cpd, g)[:, 3]  # a and b faulty
+    >>> [round(float(x), 4) for x in both]  # normal: 0.9 * (1 - 0.5) * (1 - 0.5)
+    [0.3523, 0.225, 0.4227]
+    """
+    values = np.asarray(cpd.values, dtype=float).copy()
+    if not cpd.parents:
+        return values
+    nominal_v = NOMINAL_STATES[structure.nodes[cpd.node]["layer"]]
+    if nominal_v not in cpd.states:
+        return values
+    iv = cpd.states.index(nominal_v)
+    nominal_p = {p: NOMINAL_STATES[structure.nodes[p]["layer"]] for p in cpd.parents}
+    base_assign = dict(nominal_p)
+    base = values[:, cpd.column_index(base_assign)]
+    for config in itertools.product(*cpd.parent_states):
+        assign = dict(zip(cpd.parents, config, strict=True))
+        abnormal = [p for p in cpd.parents if assign[p] != nominal_p[p]]
+        if len(abnormal) < 2:
+            continue
+        singles = [values[:, cpd.column_index(base_assign | {p: assign[p]})] for p in abnormal]
+        keep = base[iv]
+        for col in singles:
+            q = 1.0 - col[iv] / base[iv] if base[iv] > 0 else 1.0
+            keep *= 1.0 - min(max(q, 0.0), 1.0)
+        weights = np.sum([np.delete(col, iv) for col in singles], axis=0)
+        total = float(weights.sum())
+        share = weights / total if total > 0 else np.full(weights.size, 1.0 / weights.size)
+        column = np.insert(share * (1.0 - keep), iv, keep)
+        values[:, cpd.column_index(assign)] = column / column.sum()
+    return values
+
+
 def learn_network(
     structure: nx.DiGraph,
     data: pd.DataFrame,
@@ -543,6 +613,7 @@ def learn_network(
     pseudo_counts: float | Mapping[str, object] | None = None,
     residual_model: ResidualModel | Mapping[str, ResidualModel] = "table",
     noisy_or_pseudo_counts: tuple[float, float] = (1.0, 1.0),
+    variable_model: Literal["table", "hybrid"] = "table",
     name: str = "prognosis",
 ) -> PrognosisNetwork:
     """Learn every CPD of a fault-propagation network from campaign statistics.
@@ -580,6 +651,13 @@ def learn_network(
         One model for every residual, or a model per residual (unlisted: ``"table"``).
     noisy_or_pseudo_counts : tuple of float, optional
         ``(a, b)`` for :func:`fit_noisy_or`.
+    variable_model : {"table", "hybrid"}, optional
+        ``"table"``: full tables with the chosen prior, so a parent configuration the
+        campaign never ran (two faulty components, when it only ran single faults) gets
+        the prior's uniform column.  ``"hybrid"``: a Dirichlet table whose prior mean
+        combines the single-cause columns (:func:`combine_single_causes`), so such a
+        column says what the single faults do together; seen configurations follow
+        their counts.
     name : str, optional
         Network name.
 
@@ -641,7 +719,21 @@ def learn_network(
             pseudo_counts=pseudo_counts,
         )
     )
+    if variable_model not in ("table", "hybrid"):
+        raise NetworkSpecificationError(
+            f"variable_model {variable_model!r} is unknown; expected 'table' or 'hybrid'"
+        )
     hybrid_counts: dict[str, np.ndarray] = {}
+    if variable_model == "hybrid":
+        strength = float(equivalent_sample_size)
+        if not (strength > 0 and math.isfinite(strength)):
+            raise NetworkSpecificationError(
+                f"equivalent_sample_size {equivalent_sample_size!r}: expected a positive number"
+            )
+        for node in structure.nodes:
+            if structure.nodes[node]["layer"] == "variable":
+                mean = combine_single_causes(cpds[node], structure)
+                hybrid_counts[node] = np.maximum(strength * mean, 1e-12)
     for residual in residuals:
         if models[residual] == "table":
             continue

@@ -281,6 +281,7 @@ def system_from_campaign(
         net = learn_network(dag, training_table(result.frame, dag),
                             failure_rates=failure_rates(catalogue), horizon_hours=horizon,
                             residual_model=residual_model,  # type: ignore[arg-type]
+                            variable_model="hybrid",
                             equivalent_sample_size=equivalent_sample_size,
                             name=f"{bg.name}_prognosis")
     return DiagnosisSystem(bg, arrs, fsm, catalogue, dag, net, result, float(horizon))

@@ -15,13 +15,20 @@ from prognosis.exceptions import NetworkSpecificationError
 from prognosis.inference import diagnose
 from prognosis.learning import (
     NoisyOrFit,
+    combine_single_causes,
     component_prior_cpds,
     failure_probability,
     fit_noisy_or,
     learn_network,
     noisy_or_cpd,
 )
-from prognosis.network import TableCPD, build_prognosis_network, load_network, save_network
+from prognosis.network import (
+    TableCPD,
+    build_prognosis_network,
+    load_network,
+    save_network,
+    validate_structure,
+)
 
 
 def structure_of(edges, layers, states=None):
@@ -485,3 +492,87 @@ def test_learned_network_round_trips_and_answers_queries(tmp_path):
         np.testing.assert_array_equal(back.cpd(node).values, net.cpd(node).values)
     d = diagnose(back, {"R": "1"})
     assert d.probability("a", "faulty") > net.cpd("a").column()["faulty"]
+
+
+# ---------------------------------------------------------------------------------------
+# Variable nodes: single-cause combination for configurations the campaign never ran
+# ---------------------------------------------------------------------------------------
+
+
+def two_cause_world(n=6000, seed=3):
+    """Components a, b each push a variable w out of 'normal' on their own (a towards
+    low, b towards high); the campaign runs nominal and single faults only."""
+    g = structure_of([("a", "w"), ("b", "w"), ("w", "R")],
+                     {"a": "component", "b": "component", "w": "variable", "R": "residual"})
+    rng = np.random.default_rng(seed)
+    which = rng.choice(["none", "a", "b"], n, p=[0.4, 0.3, 0.3])
+    p = {"none": [0.05, 0.9, 0.05], "a": [0.6, 0.35, 0.05], "b": [0.05, 0.45, 0.5]}
+    w = np.array([rng.choice(["low", "normal", "high"], p=p[k]) for k in which])
+    r = np.where(w == "normal", rng.random(n) < 0.02, rng.random(n) < 0.9)
+    data = pd.DataFrame({"a": np.where(which == "a", "faulty", "ok"),
+                         "b": np.where(which == "b", "faulty", "ok"),
+                         "w": w, "R": np.where(r, "1", "0")})
+    return g, data
+
+
+def test_hybrid_variables_combine_the_single_causes_where_the_campaign_never_ran():
+    g, data = two_cause_world()
+    rates = {"a": 1.0, "b": 1.0}
+    ess = 5.0
+    table = learn_network(g, data, failure_rates=rates, horizon_hours=1e3,
+                          equivalent_sample_size=ess)
+    hybrid = learn_network(g, data, failure_rates=rates, horizon_hours=1e3,
+                           equivalent_sample_size=ess, variable_model="hybrid")
+    both = {"a": "faulty", "b": "faulty"}
+    # BDeu alone: the unseen column is the prior's uniform one
+    assert table.cpd("w").column(both) == pytest.approx(
+        {"low": 1 / 3, "normal": 1 / 3, "high": 1 / 3})
+    # hybrid: P(normal) = b_normal * (1 - q_a) * (1 - q_b), q from the single columns
+    t = table.cpd("w")
+    base, sa, sb = (t.column({"a": x, "b": y})
+                    for x, y in (("ok", "ok"), ("faulty", "ok"), ("ok", "faulty")))
+    keep = base["normal"] * (sa["normal"] / base["normal"]) * (sb["normal"] / base["normal"])
+    got = hybrid.cpd("w").column(both)
+    assert got["normal"] == pytest.approx(keep, abs=1e-9)
+    share_low = (sa["low"] + sb["low"]) / (sa["low"] + sb["low"] + sa["high"] + sb["high"])
+    assert got["low"] == pytest.approx((1 - keep) * share_low, abs=1e-9)
+    assert got["normal"] < min(sa["normal"], sb["normal"])  # two causes: more abnormal
+    # a configuration the campaign ran follows its counts: (N_k + ESS * prior_k) / (N + ESS)
+    rows = data[(data["a"] == "faulty") & (data["b"] == "ok")]
+    n_low = int((rows["w"] == "low").sum())
+    prior = combine_single_causes(t, validate_structure(g))[:, t.column_index(
+        {"a": "faulty", "b": "ok"})]
+    expected = (n_low + ess * prior[0]) / (len(rows) + ess)
+    assert hybrid.cpd("w").column({"a": "faulty", "b": "ok"})["low"] == pytest.approx(
+        expected, abs=1e-9)
+    # and the diagnosis of a double-fault pattern changes accordingly, with every
+    # posterior still a probability
+    d = diagnose(hybrid, {"w": "low", "R": "1"})
+    assert 0 < d.probability("a", "faulty") < 1
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_combine_single_causes_properties(seed):
+    """Columns stay distributions; configurations with at most one abnormal parent are
+    unchanged; causes that never leave 'normal' leave the combination at the base."""
+    g = validate_structure(structure_of(
+        [("a", "w"), ("b", "w"), ("c", "w")],
+        {"a": "component", "b": "component", "c": "component", "w": "variable"}))
+    rng = np.random.default_rng(seed)
+    cpd = TableCPD("w", ("low", "normal", "high"), rng.dirichlet(np.ones(3), 8).T,
+                   parents=("a", "b", "c"), parent_states=(("ok", "faulty"),) * 3)
+    out = combine_single_causes(cpd, g)
+    np.testing.assert_allclose(out.sum(axis=0), 1.0, atol=1e-12)
+    assert (out >= 0).all()
+    for config in itertools.product(("ok", "faulty"), repeat=3):
+        assign = dict(zip("abc", config, strict=True))
+        j = cpd.column_index(assign)
+        if config.count("faulty") <= 1:
+            np.testing.assert_array_equal(out[:, j], cpd.values[:, j])
+    base = cpd.values[:, cpd.column_index(dict.fromkeys("abc", "ok"))]
+    same = cpd.values.copy()
+    for p in "abc":
+        same[:, cpd.column_index(dict.fromkeys("abc", "ok") | {p: "faulty"})] = base
+    quiet = TableCPD("w", cpd.states, same, parents=cpd.parents, parent_states=cpd.parent_states)
+    full = combine_single_causes(quiet, g)[:, cpd.column_index(dict.fromkeys("abc", "faulty"))]
+    assert full[1] == pytest.approx(base[1], abs=1e-12)
