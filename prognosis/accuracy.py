@@ -472,7 +472,7 @@ def evaluate_accuracy(
     *,
     fsm: FaultSignatureMatrix | None = None,
     threshold: float = 0.5,
-    engine: Engine = "pyagrum",
+    engine: Engine = "pyagrum-ss",
     n_bins: int = 10,
 ) -> AccuracyReport:
     """Score the network's component posteriors on a labelled (held-out) campaign.

@@ -2,14 +2,16 @@
 
 Three exact engines answer the same questions:
 
-- ``"pyagrum"`` (default): pyAgrum's ``LazyPropagation`` on a ``gum.BayesNet`` built
-  from the network's CPDs (same node names, same state names in the same order).
-  The converted net and the engine are built once per network and cached on it; each
-  query only changes the evidence, so the join tree is reused.
-- ``"pyagrum-ss"``: the same, with pyAgrum's ``ShaferShenoyInference`` (full
-  Shafer-Shenoy propagation on the same join tree).  Measured 1.4x faster than
-  LazyPropagation for a full component posterior on one drive and 2.7x faster on 16
-  drives sharing a supply (benchmarks/bench_inference.py).
+- ``"pyagrum-ss"`` (default): pyAgrum's ``ShaferShenoyInference`` (full Shafer-Shenoy
+  propagation) on a ``gum.BayesNet`` built from the network's CPDs (same node names,
+  same state names in the same order).  The converted net and the engine are built
+  once per network and cached on it; each query only changes the evidence, so the join
+  tree is reused.  A full component posterior is what every query here asks for, and
+  for that it measured 1.3-1.5x faster than LazyPropagation on the learned drive
+  network and 1.5-2.7x on 16 drives sharing a supply (benchmarks/bench_inference.py,
+  benchmarks/bench_prognosis.py).
+- ``"pyagrum"``: the same with pyAgrum's ``LazyPropagation``, which computes what a
+  query needs on demand (better for a few targets of a large network).
 - ``"pgmpy"``: pgmpy's ``VariableElimination``, the reference engine, reached through
   :mod:`prognosis.network` (the only module that imports pgmpy).  It prunes and
   contracts afresh for each query, one query per target node: exact but slow on
@@ -556,7 +558,7 @@ def diagnose(
     net: PrognosisNetwork,
     evidence: Mapping[str, Any] | None,
     *,
-    engine: Engine = "pyagrum",
+    engine: Engine = "pyagrum-ss",
     soft_evidence: Mapping[str, Any] | None = None,
     targets: Iterable[str] | None = None,
     explanation: Explanation = "mpe",
@@ -572,9 +574,9 @@ def diagnose(
     evidence : Mapping[str, str or int] or None
         Hard evidence, node to state (for example ``{"R1": 1, "R2": 0}``).
     engine : {"pyagrum", "pyagrum-ss", "pgmpy"}, optional
-        ``"pyagrum"`` (LazyPropagation, cached on the network), ``"pyagrum-ss"``
-        (Shafer-Shenoy, cached likewise, faster for full posteriors) or ``"pgmpy"``
-        (variable elimination, the slow reference).  All are exact.
+        ``"pyagrum-ss"`` (Shafer-Shenoy, cached on the network; the default, fastest
+        for full posteriors), ``"pyagrum"`` (LazyPropagation, cached likewise) or
+        ``"pgmpy"`` (variable elimination, the slow reference).  All are exact.
     soft_evidence : Mapping[str, sequence of float or Mapping[str, float]], optional
         Likelihood evidence: per node, one non-negative likelihood per state (a
         sequence in state order, or a mapping state to likelihood).
@@ -887,7 +889,7 @@ def propagation_paths(
     evidence: Mapping[str, Any] | None,
     *,
     top: int | None = 10,
-    engine: Engine = "pyagrum",
+    engine: Engine = "pyagrum-ss",
     soft_evidence: Mapping[str, Any] | None = None,
     max_paths: int = 100_000,
     prefer_variables: bool = False,
@@ -1124,7 +1126,7 @@ def diagnose_batch(
     net: PrognosisNetwork,
     alarm_log: pd.DataFrame | str | os.PathLike[str],
     *,
-    engine: Engine = "pyagrum",
+    engine: Engine = "pyagrum-ss",
     id_columns: Sequence[str] = ("time", "train"),
     targets: Iterable[str] | None = None,
 ) -> pd.DataFrame:

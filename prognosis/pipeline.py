@@ -294,7 +294,7 @@ def report_from_directory(
     network: str | os.PathLike[str] | PrognosisNetwork | None = None,
     test: str | os.PathLike[str] | CampaignResult | None = None,
     examples: list[Mapping[str, int]] | None = None,
-    engine: str = "pyagrum",
+    engine: str = "pyagrum-ss",
     progress: Callable[[str], None] | None = None,
     system: DiagnosisSystem | None = None,
 ) -> tuple[Path, Any]:

@@ -60,9 +60,9 @@ def _network_args(p: argparse.ArgumentParser) -> None:
                    help="hard evidence, e.g. ARR_gear.K_m=1 (repeatable)")
     p.add_argument("--soft", action="append", default=[], metavar="NODE=L0,L1,...",
                    help="soft (likelihood) evidence: one likelihood per state, in state order")
-    p.add_argument("--engine", choices=_ENGINES, default="pyagrum",
-                   help="inference engine (default pyagrum LazyPropagation; pgmpy is the "
-                        "slow reference)")
+    p.add_argument("--engine", choices=_ENGINES, default="pyagrum-ss",
+                   help="inference engine (default pyagrum-ss, Shafer-Shenoy; pyagrum is "
+                        "LazyPropagation; pgmpy is the slow reference)")
 
 
 def parse_evidence(items: list[str]) -> dict[str, str]:

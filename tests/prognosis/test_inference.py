@@ -371,7 +371,7 @@ DIAGNOSE_ERRORS = [
     (
         dict(evidence={}, explanation="map", max_joint_states=3),
         InferenceError,
-        r"^explanation 'map' with engine 'pyagrum' needs the joint table of 2 nodes \(4 states, "
+        r"^explanation 'map' with engine 'pyagrum-ss' needs the joint table of 2 nodes \(4 states, "
         r"limit max_joint_states=3\); use explanation='mpe' or explanation='none'$",
     ),
     (
