@@ -504,7 +504,7 @@ def main() -> None:
     print("patterns: " + "; ".join(
         ", ".join(r for r, v in p.items() if v == "1") for p in patterns) + "\n")
     print("| network | size | pgmpy VE | pyAgrum LP | ratio | pyAgrum SS | ratio | "
-          "max abs diff | LP target |")
+          "max abs diff | default (SS) vs target |")
     print("|---|---|---|---|---|---|---|---|---|")
     cases = [("drive", net, patterns, 0.002, 21),
              (f"{args.drives} drives + supply", train, train_patterns, 0.050, 2)]
@@ -513,7 +513,7 @@ def main() -> None:
                                               "pyagrum-ss": args.repeats,
                                               "pgmpy": pg_repeats})
         lp, ss, ve = times["pyagrum"], times["pyagrum-ss"], times["pgmpy"]
-        verdict = "met" if lp < target else "MISSED"
+        verdict = "met" if ss < target else "MISSED"  # the default engine is pyagrum-ss
         print(f"| {label} | {size(network)} | {ve * 1e3:.1f} ms | {lp * 1e3:.2f} ms | "
               f"{ve / lp:.0f}x | {ss * 1e3:.2f} ms | {ve / ss:.0f}x | {diff:.1e} | "
               f"< {target * 1e3:.0f} ms: {verdict} |")
@@ -521,7 +521,7 @@ def main() -> None:
         summary.append((f"posterior, {label} (LP / SS / pgmpy)",
                         f"{lp * 1e3:.2f} / {ss * 1e3:.2f} / {ve * 1e3:.1f} ms",
                         f"< {target * 1e3:.0f} ms",
-                        f"LP {verdict}; {ve / best:.0f}x faster than pgmpy; "
+                        f"SS (default) {verdict}; {ve / best:.0f}x faster than pgmpy; "
                         f"max diff {diff:.0e}"))
     print()
 
