@@ -1167,7 +1167,7 @@ def _prepare_directory(out: Path, record: dict[str, Any], *, overwrite: bool) ->
     if spec_path.exists():
         old = _read_spec_file(out)
         same = old.get("spec") == record["spec"] and old.get("evaluator") == record["evaluator"]
-        if same and not overwrite:
+        if same:  # the same campaign: resume it (overwrite only replaces a different one)
             return
         if not same and not overwrite:
             keys, there, here = _first_difference(

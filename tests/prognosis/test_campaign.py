@@ -563,6 +563,25 @@ def test_a_different_spec_in_an_existing_directory(campaign, reference, tmp_path
     assert (out / "notes.txt").read_text() == "kept"  # only the campaign's own files go
 
 
+def test_overwrite_replaces_only_a_different_campaign(campaign, reference, tmp_path):
+    """overwrite=True (prognosis run uses it) must not throw away the stored parts of the
+    same campaign: a rerun resumes and evaluates nothing."""
+    out = tmp_path / "c"
+    run_campaign(campaign, toy_evaluate, out, chunk_size=50, workers=0, progress=False)
+    before = {p.name: p.stat().st_mtime_ns for p in out.glob("part-*.parquet")}
+    calls = []
+
+    def counting(chunk):
+        calls.append(len(chunk))
+        return toy_evaluate(chunk)
+
+    again = run_campaign(campaign, counting, out, chunk_size=50, workers=0, progress=False,
+                         overwrite=True)
+    assert calls == [] and again.complete
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("part-*.parquet")} == before
+    assert_same_results(again.frame, reference.frame)
+
+
 def test_directory_that_is_not_a_campaign(campaign, tmp_path):
     (tmp_path / "data.csv").write_text("x")
     with pytest.raises(CampaignError, match=r"directory holds 'data\.csv' but no campaign\.json"):
