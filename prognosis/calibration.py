@@ -121,8 +121,8 @@ class Reference:
 class Calibration:
     """Thresholds, deviation bands and references of one model and evaluation setting.
 
-    Build it with :func:`prognosis.evaluator.calibrate`; store it with :meth:`to_dict` (JSON-able), read it
-    back with :meth:`from_dict`.
+    Build it with :func:`prognosis.evaluator.calibrate`; store it with :meth:`to_dict`
+    (JSON-able), read it back with :meth:`from_dict`.
 
     Parameters
     ----------

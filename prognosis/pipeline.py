@@ -33,6 +33,7 @@ from prognosis.network import PrognosisNetwork
 __all__ = [
     "DEFAULT_HORIZON_HOURS",
     "NOMINAL_SHARE",
+    "SEVERITY_LEVELS",
     "DOUBLE_FAULTS",
     "DiagnosisSystem",
     "failure_rates",
@@ -46,6 +47,10 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+#: Severity levels per fault of a training campaign (a held-out campaign runs the
+#: midpoints between them, :func:`held_out_catalogue`).
+SEVERITY_LEVELS: int = 3
 
 #: Share of nominal (fault-free) scenarios in the main job's campaigns: the network learns
 #: its false-alarm rates from them, and the held-out false-alarm rate is measured on them.
@@ -522,12 +527,18 @@ def run_main_job(
     CampaignError, CatalogueError, ModelFileError
         On a missing catalogue or a bad model.
     """
+    import json
     import time
 
     from bg_core.io import DATA_DIR, MODEL_DIR, load_model
-    from prognosis.campaign import run_campaign
+    from prognosis.campaign import run_campaign, warm_up_workers
     from prognosis.catalogue import load_catalogue
-    from prognosis.evaluator import HELD_OUT_OPERATING_POINTS, default_campaign
+    from prognosis.evaluator import (
+        HELD_OUT_OPERATING_POINTS,
+        TRACTION_OPERATING_POINTS,
+        default_campaign,
+        prime_start_states,
+    )
     from prognosis.inference import diagnose, propagation_paths
     from prognosis.network import save_network
 
@@ -546,10 +557,7 @@ def run_main_job(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise CampaignError(f"{out}: cannot create the report folder ({err.strerror})") from None
-    levels = 3
-    from prognosis.campaign import warm_up_workers
-    from prognosis.evaluator import TRACTION_OPERATING_POINTS, prime_start_states
-
+    levels = SEVERITY_LEVELS
     traction = bg.name == "emu_traction"
     if scheduler is None and workers != 0:
         # the forkserver sets the model up on the other core while this one calibrates
@@ -602,8 +610,6 @@ def run_main_job(
     timings["total"] = time.perf_counter() - t0
     job = MainJob(out, index, net_path, system, runs["test"], accuracy, example, diag,
                   paths, timings)
-    import json
-
     tmp = out / ".summary.json.tmp"
     tmp.write_text(json.dumps(job.summary(), indent=2, default=str) + "\n", encoding="utf-8")
     tmp.replace(out / "summary.json")

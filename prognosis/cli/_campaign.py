@@ -71,10 +71,6 @@ def register(sub: Any) -> None:
     p.set_defaults(func=_report)
 
 
-#: Severity levels per fault of a training campaign (a held-out one runs the midpoints).
-_SEVERITIES = 3
-
-
 def _positive(value: int, option: str) -> int:
     if value < 1:
         raise DataError(f"{option} {value}: expected a positive integer")
@@ -91,7 +87,7 @@ def _campaign(args: argparse.Namespace) -> int:
         Calibration,
         default_campaign,
     )
-    from prognosis.pipeline import held_out_catalogue
+    from prognosis.pipeline import SEVERITY_LEVELS, held_out_catalogue
 
     _positive(args.scenarios, "--scenarios")
     if not 0.0 <= args.nominal_share < 1.0:
@@ -120,7 +116,7 @@ def _campaign(args: argparse.Namespace) -> int:
     ops = None
     traction = bg.name == "emu_traction"
     if args.held_out:
-        catalogue = held_out_catalogue(catalogue, _SEVERITIES)
+        catalogue = held_out_catalogue(catalogue, SEVERITY_LEVELS)
         ops = HELD_OUT_OPERATING_POINTS if traction else None
         if calibration is None:
             raise DataError("--held-out: give --calibration DIR (the training campaign), so "
@@ -130,7 +126,7 @@ def _campaign(args: argparse.Namespace) -> int:
         say(f"model {bg.name!r}: preparing the campaign (ARRs, compiled kernel, thresholds)")
     campaign, evaluator = default_campaign(
         model_path, catalogue, scenarios=args.scenarios, seed=args.seed,
-        severities_per_fault=_SEVERITIES - 1 if args.held_out else _SEVERITIES,
+        severities_per_fault=SEVERITY_LEVELS - 1 if args.held_out else SEVERITY_LEVELS,
         operating_points=ops if ops is not None else (
             TRACTION_OPERATING_POINTS if traction else None),
         calibration=calibration, nominal_share=args.nominal_share)
