@@ -603,9 +603,9 @@ def run_main_job(
     diag = diagnose(system.network, example["evidence"])
     paths = propagation_paths(system.network, example["evidence"], top=5,
                               prefer_variables=True)
+    # the report shows every component's commonest alarm pattern (the example among them)
     index, accuracy = report_from_directory(runs["train"], out, test=runs["test"],
-                                            examples=[example["evidence"]], system=system,
-                                            progress=progress)
+                                            system=system, progress=progress)
     timings["report"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     job = MainJob(out, index, net_path, system, runs["test"], accuracy, example, diag,

@@ -685,6 +685,7 @@ def draw_propagation_dag(
     *,
     posterior: Mapping[str, float] | None = None,
     title: str | None = None,
+    highlight: Sequence[tuple[Sequence[str], float]] | None = None,
 ) -> Path:
     """Draw a propagation DAG in layers: components left, variables middle, residuals right.
 
@@ -704,6 +705,12 @@ def draw_propagation_dag(
         residual, ``P(abnormal)`` for a variable).
     title : str, optional
         Figure title (default: ``Fault propagation: <model>``).
+    highlight : sequence of (sequence of str, float), optional
+        Ranked propagation paths to emphasise, each its nodes (component to residual,
+        consecutive nodes joined by an edge) and its probability, most probable first
+        (the ``path`` column of :func:`prognosis.inference.propagation_paths` split at
+        ``" -> "``).  Their edges are drawn thick in one colour per rank, with the rank
+        and probability in the legend; the other edges are faded.
 
     Returns
     -------
@@ -754,6 +761,20 @@ def draw_propagation_dag(
             raise NetworkSpecificationError(
                 f"draw_propagation_dag: posterior of {n!r} must be a probability in [0, 1], "
                 f"found {p!r}")
+    ranked: list[tuple[tuple[str, ...], float]] = []
+    for nodes, prob in highlight or ():
+        nodes = tuple(str(n) for n in nodes)
+        missing = [(u, w) for u, w in itertools.pairwise(nodes) if not dag.has_edge(u, w)]
+        if len(nodes) < 2 or missing:
+            raise NetworkSpecificationError(
+                f"draw_propagation_dag: highlighted path {' -> '.join(nodes)!r} is not a "
+                f"path of the DAG" + (f" (no edge {missing[0][0]} -> {missing[0][1]})"
+                                      if missing else ""))
+        ranked.append((nodes, float(prob)))
+    on_path: dict[tuple[str, str], int] = {}
+    for k, (nodes, _) in enumerate(ranked):
+        for edge in itertools.pairwise(nodes):
+            on_path.setdefault(edge, k)
     fmt = out.suffix.lstrip(".").lower()
     fig = Figure()
     canvas = FigureCanvasAgg(fig)
@@ -772,7 +793,8 @@ def draw_propagation_dag(
     ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
     ax.set_xlim(-1.4, dx * (ncol - 1) + 1.4)
     half = dy * tallest / 2.0
-    ax.set_ylim(-half - 0.75, half + 0.85)
+    legend_rows = -(-(len(_FILL) + bool(post) + len(ranked)) // 6)  # ceil, 6 per row
+    ax.set_ylim(-half - 0.75 - 0.3 * (legend_rows - 1), half + 0.85)
     ax.set_axis_off()
     xy = {n: (dx * col[n], dy * row[n]) for n in dag}
     cmap = colormaps["Reds"]
@@ -794,17 +816,26 @@ def draw_propagation_dag(
                *getattr(colormaps["Dark2"], "colors", ())]
     comps = [n for n in dag if layer[n] == "component"]
     colour = {c: palette[i % len(palette)] for i, c in enumerate(comps)}
+    rank_colour = [*getattr(colormaps["Set1"], "colors", ())] or ["black"]
     for u, w, a in dag.edges(data=True):
         span = col[w] - col[u]
         rad = 0.0 if span <= 1 else 0.06 * (1 if row[w] >= row[u] else -1)
         c = colour.get(u, _EDGE["variable"])
+        width = 0.6 + 0.25 * min(len(a.get("paths", ())), 6)
+        alpha = 0.55 if a.get("kind") in ("direct", "fsm") or span > 1 else 0.8
+        z = 1
+        if ranked:
+            k = on_path.get((u, w))
+            if k is None:
+                alpha, c = 0.12, "grey"
+            else:
+                c, width, alpha, z = rank_colour[k % len(rank_colour)], 3.2, 0.95, 2
         arrow = FancyArrowPatch(
             xy[u], xy[w], patchA=labels[u].get_bbox_patch(), patchB=labels[w].get_bbox_patch(),
-            arrowstyle="-|>", mutation_scale=9, linewidth=0.6 + 0.25 * min(len(a.get("paths",
-                                                                                   ())), 6),
-            color=c, alpha=0.55 if a.get("kind") == "direct" or span > 1 else 0.8,
-            linestyle="--" if a.get("kind") == "direct" else "-",
-            connectionstyle=f"arc3,rad={rad}", zorder=1, shrinkA=1, shrinkB=1)
+            arrowstyle="-|>", mutation_scale=9 if z == 1 else 14, linewidth=width,
+            color=c, alpha=alpha,
+            linestyle="--" if a.get("kind") in ("direct", "fsm") else "-",
+            connectionstyle=f"arc3,rad={rad}", zorder=z, shrinkA=1, shrinkB=1)
         ax.add_patch(arrow)
     for k, name in ((0, "components"), (max(col.values()), "residuals")):
         ax.text(dx * k, half + 0.45, name, ha="center", fontsize=10, weight="bold",
@@ -818,7 +849,10 @@ def draw_propagation_dag(
     handles = [Patch(facecolor=_FILL[k], edgecolor=_EDGE[k], label=k) for k in _FILL]
     if post:
         handles.append(Patch(facecolor=cmap(0.8), edgecolor="black", label="posterior"))
-    ax.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8,
+    for k, (_, prob) in enumerate(ranked):
+        handles.append(Patch(facecolor=rank_colour[k % len(rank_colour)], edgecolor="none",
+                             label=f"path {k + 1}: p={prob:.3g}"))
+    ax.legend(handles=handles, loc="lower center", ncol=min(len(handles), 6), fontsize=8,
               frameon=False, bbox_to_anchor=(0.5, 0.0))
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, format=fmt, dpi=130)

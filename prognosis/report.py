@@ -303,7 +303,7 @@ def write_report(
 def default_examples(
     network: PrognosisNetwork, results: Any, *, limit: int = _MAX_EXAMPLES
 ) -> list[tuple[str, dict[str, int]]]:
-    """The most common alarm pattern of each component's single faults.
+    """The most common non-empty alarm pattern of each component's single faults.
 
     Parameters
     ----------
@@ -339,18 +339,18 @@ def default_examples(
     labels: dict[tuple[int, ...], str] = {}
     for component in network.components:
         rows = alarms[frame["component"].astype("string") == component]
+        n_rows = len(rows)
+        rows = rows[rows.sum(axis=1) > 0]  # a planner sees alarms: the commonest non-empty
         if rows.empty:
             continue
         counts = rows.value_counts(sort=False)
         counts = counts.sort_values(ascending=False, kind="stable")
         pattern = tuple(int(x) for x in counts.index[0])
-        if not any(pattern):
-            continue
         if pattern in chosen:
             chosen[pattern].append(component)
             continue
         chosen[pattern] = [component]
-        labels[pattern] = f"{int(counts.iloc[0])} of {len(rows)} scenarios"
+        labels[pattern] = f"{int(counts.iloc[0])} of {n_rows} scenarios"
     out = []
     for pattern, components in chosen.items():
         label = f"{', '.join(components)} faults: {labels[pattern]}"
@@ -547,7 +547,7 @@ def _build(
     _distribution_section(b, frame, arrs, network)
     if examples is None:
         examples = default_examples(network, frame)
-    _examples_section(b, network, examples, priors)
+    _examples_section(b, network, examples, priors, dag)
     acc = _accuracy_section(b, accuracy) if accuracy is not None else {}
     _fill_summary(b, summary, model, bg, arrs, fsm, network, frame, acc, detection)
     if b.notes:
@@ -839,6 +839,7 @@ def _examples_section(
     network: PrognosisNetwork,
     examples: list[tuple[str, dict[str, int]]],
     priors: Mapping[str, float],
+    dag: nx.DiGraph | None = None,
 ) -> None:
     from prognosis.inference import diagnose, propagation_paths
 
@@ -886,6 +887,22 @@ def _examples_section(
             ))
         b.table(sub, paths, f"example_{i:02d}_paths.csv",
                 f"Top {_TOP_PATHS} propagation paths")
+        if dag is not None and len(paths):
+            from prognosis.propagation import draw_propagation_dag
+
+            ranked = [(str(p).split(" -> "), float(q))
+                      for p, q in zip(paths["path"], paths["probability"], strict=True)]
+            if all(all(dag.has_edge(u, w) for u, w in zip(n, n[1:], strict=False))
+                   for n, _ in ranked):
+                shown = {c: float(p) for c, p in zip(network.components, faulty, strict=True)
+                         if c in dag}
+                draw_propagation_dag(dag, b.figures / f"example_{i:02d}_paths.png",
+                                     posterior=shown, highlight=ranked,
+                                     title="Most probable propagation paths: "
+                                     + (", ".join(alarms) or "no alarm"))
+                b.figure(sub, f"example_{i:02d}_paths.png",
+                         "The ranked paths on the propagation DAG (one colour per rank; "
+                         "components coloured by their posterior).")
 
 
 def _accuracy_section(b: _Builder, accuracy: Any) -> dict[str, Any]:

@@ -406,3 +406,16 @@ def test_a_parameter_of_a_known_input_reaches_the_arrs_through_that_input():
     fsm = fault_signature_matrix(arrs)
     row = dict(zip(fsm.residuals, fsm.row("supply.V_ph"), strict=True))
     assert {r for r, m in row.items() if m} == set(component_signatures(dag)["supply"])
+
+
+def test_drawing_highlights_ranked_paths_and_refuses_a_non_path(tmp_path):
+    """The ranked paths of a query can be drawn on the DAG; a sequence that is not a
+    path of the DAG is a clear error, not a silently wrong figure."""
+    dag = propagation_dag(_arrs("dc_motor"))
+    comp = next(n for n, a in dag.nodes(data="layer") if a == "component")
+    res = next(iter(dag.successors(comp)))
+    out = draw_propagation_dag(dag, tmp_path / "paths.png", highlight=[([comp, res], 0.4)],
+                               posterior={comp: 0.4})
+    assert out.stat().st_size > 0
+    with pytest.raises(NetworkSpecificationError, match="is not a path of the DAG"):
+        draw_propagation_dag(dag, tmp_path / "bad.png", highlight=[([res, comp], 0.1)])

@@ -17,7 +17,13 @@ from bg_core.fsm import fault_signature_matrix
 from prognosis.exceptions import PrognosisError
 from prognosis.inference import diagnose, propagation_paths
 from prognosis.learning import learn_network
-from prognosis.report import ReportError, default_examples, detection_table, write_report
+from prognosis.report import (
+    ReportError,
+    _results_frame,
+    default_examples,
+    detection_table,
+    write_report,
+)
 
 COMPONENTS = ("armature", "bearing", "magnet", "rotor")
 RESIDUALS = ("ARR_j_a", "ARR_j_m")
@@ -271,7 +277,7 @@ def test_second_run_replaces_the_report(setup, report, tmp_path):
     tables = {p.name for p in (out / "tables").glob("example_*")}
     assert tables == {"example_01_posterior.csv", "example_01_paths.csv"}
     figures = {p.name for p in (out / "figures").glob("example_*")}
-    assert figures == {"example_01_posterior.png"}
+    assert figures == {"example_01_posterior.png", "example_01_paths.png"}
     assert "second" in index.read_text(encoding="utf-8")
     assert (out / "notes.txt").read_text() == "mine"
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
@@ -342,3 +348,18 @@ def test_accuracy_section(setup, tmp_path):
     assert float(got["top1"]) == pytest.approx(accuracy.summary["top1"], rel=1e-12)
     per = pd.read_csv(out / "tables" / "accuracy_components.csv")
     assert list(per["component"]) == list(accuracy.per_component.index)
+
+
+def test_default_examples_skip_silent_scenarios(setup):
+    """A component whose faults mostly raise no alarm (a low-severity campaign) still gets
+    its commonest *non-empty* pattern: a planner only ever sees patterns with alarms."""
+    frame = _results_frame(setup["results"]).copy()
+    rows = frame.index[(frame["component"] == "bearing") & frame["partner_component"].isna()]
+    for r in RESIDUALS:
+        frame.loc[rows, f"{r}:alarm"] = False
+    frame.loc[rows[0], f"{RESIDUALS[0]}:alarm"] = True
+    frame.loc[rows[0], f"{RESIDUALS[1]}:alarm"] = True
+    examples = dict((tuple(p[r] for r in RESIDUALS), label)
+                    for label, p in default_examples(setup["network"], frame))
+    assert "bearing" in examples[(1, 1)]
+    assert f"of {len(rows)} scenarios" in examples[(1, 1)]
