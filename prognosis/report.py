@@ -901,8 +901,9 @@ def _examples_section(
                                      title="Most probable propagation paths: "
                                      + (", ".join(alarms) or "no alarm"))
                 b.figure(sub, f"example_{i:02d}_paths.png",
-                         "The ranked paths on the propagation DAG (one colour per rank; "
-                         "components coloured by their posterior).")
+                         "The ranked paths on the propagation DAG: one colour per rank, a "
+                         "segment shared by several paths in the colour of the best of them; "
+                         "components coloured by their posterior.")
 
 
 def _accuracy_section(b: _Builder, accuracy: Any) -> dict[str, Any]:
