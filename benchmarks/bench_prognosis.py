@@ -76,7 +76,7 @@ from bg_core.equations import derive_state_equations
 from bg_core.io import MODEL_DIR, load_model
 from bg_core.residuals import compile_residuals, evaluate_residuals
 from bg_core.simulate import compile_numeric, simulate
-from prognosis.campaign import FaultScenario, run_campaign
+from prognosis.campaign import FaultScenario, run_campaign, warm_up_workers
 from prognosis.evaluator import ScenarioEvaluator, default_campaign
 from prognosis.inference import diagnose
 from prognosis.network import PrognosisNetwork, TableCPD, build_prognosis_network
@@ -145,6 +145,11 @@ class ChunkLogger:
 
     def __init__(self, ev: ScenarioEvaluator, log_dir: str) -> None:
         self.ev, self.log_dir = ev, log_dir
+
+    @property
+    def preload_models(self) -> tuple[str, ...]:
+        """The wrapped evaluator's models, so that workers fork warm from the forkserver."""
+        return self.ev.preload_models
 
     def __call__(self, chunk: list[FaultScenario]):
         begin = time.time()
@@ -395,6 +400,9 @@ def main() -> None:
 
     # 1. campaign -------------------------------------------------------------------
     start = time.perf_counter()
+    # as prognosis run and prognosis campaign do: the workers' forkserver sets the model
+    # up on the other core while this one calibrates
+    warm_up_workers([str(Path(MODEL).resolve())])
     campaign, ev = default_campaign(MODEL, CATALOGUE, scenarios=args.scenarios, seed=0)
     t_prep = time.perf_counter() - start
     scenarios = list(campaign.scenarios)
@@ -425,7 +433,7 @@ def main() -> None:
     print(f"| one-time: default_campaign (setup, kernel, calibration) | {t_prep:.1f} s | | |")
     print(f"| workers=0 (this process, warm) | {t0_run:.2f} s | {rate0:,.0f} | "
           f"{1e3 / rate0:.2f} |")
-    print(f"| workers=2, {n} scenarios (spawned: worker start-up included) | {t2_run:.2f} s | "
+    print(f"| workers=2, {n} scenarios (worker start-up included) | {t2_run:.2f} s | "
           f"{rate2:,.0f} | {1e3 / rate2:.2f} |")
     print(f"| workers=2, steady state (chunks after each worker's first) | | "
           f"{rate2m:,.0f} | {1e3 / rate2m:.2f} |")

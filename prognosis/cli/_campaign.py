@@ -122,6 +122,11 @@ def _campaign(args: argparse.Namespace) -> int:
             raise DataError("--held-out: give --calibration DIR (the training campaign), so "
                             "that the held-out scenarios are judged by the trained thresholds")
     quiet = args.format != "table"
+    if args.scheduler is None and args.workers != 0:
+        from prognosis.campaign import warm_up_workers
+
+        # the workers' forkserver sets the model up on another core during the calibration
+        warm_up_workers([str(model_path)])
     if not quiet:
         say(f"model {bg.name!r}: preparing the campaign (ARRs, compiled kernel, thresholds)")
     campaign, evaluator = default_campaign(
