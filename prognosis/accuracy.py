@@ -660,7 +660,9 @@ def evaluate_accuracy(
         class_size[srows] = k
         best_top1[srows] = np.where(k > 0, 1.0 / np.maximum(k, 1), 0.0)
         best_top2[srows] = np.where(k > 0, np.minimum(1.0, 2.0 / np.maximum(k, 1)), 0.0)
-    predicted = [components[j] for j in np.argmax(p, axis=1).tolist()]
+    # the first component (network order) within TIE_TOLERANCE of the highest posterior
+    top = p >= p.max(axis=1, keepdims=True) - TIE_TOLERANCE
+    predicted = [components[j] for j in np.argmax(top, axis=1).tolist()]
 
     det_single = single & detected
 

@@ -340,10 +340,18 @@ def _check_targets(
 # ---------------------------------------------------------------------------------------
 
 
-class _GumEngine:
-    """A ``gum.BayesNet`` mirroring a network, with one reusable LazyPropagation."""
+#: Largest joint table of the components that an engine keeps as a joint target.  pyAgrum
+#: then answers a full component posterior with one joint posterior, marginalised here,
+#: instead of one posterior call per component: 0.5 ms instead of 2.0 ms on the learned
+#: drive network (11 binary components, 2,048 entries).  Larger networks (a train of 16
+#: drives) keep the per-node posteriors.
+JOINT_TARGET_LIMIT = 4096
 
-    __slots__ = ("bn", "ie", "current")
+
+class _GumEngine:
+    """A ``gum.BayesNet`` mirroring a network, with one reusable inference engine."""
+
+    __slots__ = ("bn", "ie", "current", "joint")
 
     def __init__(self, net: PrognosisNetwork, algorithm: str = "LazyPropagation") -> None:
         bn = gum.BayesNet(net.name)
@@ -365,6 +373,12 @@ class _GumEngine:
         self.bn = bn
         self.ie = getattr(gum, algorithm)(bn)
         self.current: dict[str, str | tuple[float, ...]] = {}
+        comps = tuple(net.components) if net.has_layers else ()
+        size = math.prod(len(net.states[c]) for c in comps)
+        self.joint = comps if len(comps) > 1 and size <= JOINT_TARGET_LIMIT else ()
+        if self.joint:
+            self.ie.addAllTargets()  # a joint target would otherwise restrict the queries
+            self.ie.addJointTarget(set(self.joint))
 
     def set_evidence(self, evidence: Mapping[str, str | tuple[float, ...]]) -> None:
         ie = self.ie
@@ -402,7 +416,23 @@ class _GumEngine:
     ) -> dict[str, np.ndarray]:
         posterior = self.ie.posterior
         try:
-            return {t: np.asarray(posterior(t).toarray(), dtype=float) for t in targets}
+            out: dict[str, np.ndarray] = {}
+            from_joint = [t for t in targets if t in self.joint]
+            if len(from_joint) > 1:
+                table = self.ie.jointPosterior(set(self.joint))
+                # gum lists the variables fastest first (reversed array axes), in an order
+                # that may change with the evidence: read it from every table
+                names = list(table.names)
+                axes = {n: len(names) - 1 - i for i, n in enumerate(names)}
+                values = np.asarray(table.toarray(), dtype=float)
+                every = tuple(range(values.ndim))
+                for t in from_joint:
+                    axis = axes[t]
+                    out[t] = values.sum(axis=tuple(k for k in every if k != axis))
+            for t in targets:
+                if t not in out:
+                    out[t] = np.asarray(posterior(t).toarray(), dtype=float)
+            return out
         except gum.IncompatibleEvidence as err:
             self.reset()
             raise InferenceError(_zero_message(evidence)) from err

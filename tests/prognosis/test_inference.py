@@ -642,3 +642,29 @@ def test_batch_names_the_row_with_impossible_evidence():
         InferenceError, match=r"^alarm log row 11: evidence \{'R': '1'\} has probability zero"
     ):
         diagnose_batch(net, log)
+
+
+@pytest.mark.parametrize("engine", ["pyagrum", "pyagrum-ss"])
+def test_joint_target_marginals_equal_per_node_posteriors(monkeypatch, oracle, engine):
+    """A small network answers a full component posterior from one joint posterior of the
+    components (JOINT_TARGET_LIMIT); it must equal the per-node posteriors and the
+    enumeration, with evidence on residuals and on a component, and still answer
+    queries for other targets."""
+    import prognosis.inference as inference
+
+    net = chain_net(extra=[("stator", "R1")])
+    brute = oracle(net)
+    cases = [{"R1": "1", "R2": "0"}, {"R1": "1", "R2": "1"}, {"R2": "1", "bearing": "ok"}]
+    joint = [diagnose(net, e, engine=engine, explanation="none") for e in cases]
+    assert inference._gum_engine(net, engine).joint == ("bearing", "stator")
+    monkeypatch.setattr(inference, "JOINT_TARGET_LIMIT", 1)
+    single = chain_net(extra=[("stator", "R1")])  # a fresh network: a fresh engine
+    per_node = [diagnose(single, e, engine=engine, explanation="none") for e in cases]
+    assert inference._gum_engine(single, engine).joint == ()
+    for e, a, b in zip(cases, joint, per_node, strict=True):
+        np.testing.assert_allclose(a.posterior["probability"], b.posterior["probability"],
+                                   rtol=0, atol=1e-12)
+        assert a.probability("stator", "faulty") == pytest.approx(
+            brute.posterior("stator", e)[1], abs=TOL)
+    other = diagnose(net, cases[0], engine=engine, targets=["speed"], explanation="none")
+    assert sum(other.marginal("speed").values()) == pytest.approx(1.0)
