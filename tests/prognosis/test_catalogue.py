@@ -301,3 +301,19 @@ def test_catalogue_rejects_duplicate_or_unsorted_faults():
         FaultCatalogue((f, f))
     with pytest.raises(CatalogueError, match=r"fault names must be unique and sorted"):
         FaultCatalogue((g, f))
+
+
+def test_every_shipped_catalogue_validates_against_its_model():
+    """data/faults/<model>.toml names only parameters and sensors of data/models/<model>
+    and states its failure rates' sources (they are assumptions, said so)."""
+    from bg_core.io import DATA_DIR, MODEL_DIR, load_model
+
+    files = sorted((DATA_DIR / "faults").glob("*.toml"))
+    assert {f.stem for f in files} >= {"emu_traction", "dc_motor"}
+    for path in files:
+        cat = load_catalogue(path)
+        bg = load_model(MODEL_DIR / f"{path.stem}.toml")
+        sensors = [n for n, s in bg.sensors.items() if s.diagnostic]
+        validate_catalogue(cat, bg.parameters, sensors)
+        assert cat.horizon_hours and cat.notes
+        assert all(f.source for f in cat.faults), path.name
