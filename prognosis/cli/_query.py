@@ -15,7 +15,8 @@ from typing import Any
 from bg_core.exceptions import DataError
 from prognosis.cli._common import add_format, emit, emit_table, say
 
-__all__ = ["register", "parse_evidence", "parse_soft_evidence"]
+__all__ = ["register", "parse_evidence", "parse_soft_evidence", "alarm_log_frame",
+           "ID_COLUMNS"]
 
 _ENGINES = ("pyagrum", "pyagrum-ss", "pgmpy")
 
@@ -37,8 +38,10 @@ def register(sub: Any) -> None:
                    help="most probable explanation: joint (mpe, default), marginal MAP over "
                         "the components (map) or none")
     p.add_argument("--log", metavar="ALARMS.csv", default=None,
-                   help="alarm log: columns time, train and one per residual; one row of "
-                        "posteriors per log row (repeated patterns computed once)")
+                   help="alarm log (.csv or .parquet): id columns (time, train, ...) and "
+                        "one column per residual, or the output of prognosis residuals "
+                        "--out; one row of posteriors per log row (repeated patterns "
+                        "computed once)")
     p.add_argument("--out", metavar="FILE.csv|parquet", default=None,
                    help="with --log: write the posterior table here instead of stdout")
     add_format(p)
@@ -142,6 +145,65 @@ def parse_soft_evidence(items: list[str]) -> dict[str, tuple[float, ...]]:
     return out
 
 
+#: Columns of an alarm log that identify a row rather than observe a node.
+ID_COLUMNS = ("time", "train", "t", "scenario_id", "vehicle", "drive")
+
+
+def alarm_log_frame(net: Any, path: Path) -> tuple[Any, tuple[str, ...]]:
+    """Read an alarm log (CSV or Parquet) and name its columns after the network's nodes.
+
+    A log holds id columns (:data:`ID_COLUMNS`) and one column per observed node.  The
+    output of ``prognosis residuals --out`` is accepted as it is: its ``<ARR>_alarm``
+    columns become the residual nodes' evidence and the raw residual values beside them
+    are left out.
+
+    Parameters
+    ----------
+    net : PrognosisNetwork
+        The network.
+    path : pathlib.Path
+        The log file.
+
+    Returns
+    -------
+    tuple
+        ``(frame, id_columns)``.
+
+    Raises
+    ------
+    DataError
+        If the file cannot be read.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from prognosis.network import _demo_network
+    >>> f = pathlib.Path(tempfile.mkdtemp()) / "res.csv"
+    >>> _ = f.write_text("t,R1,R1_alarm\\n0.0,0.3,0\\n0.1,2.5,1\\n")
+    >>> frame, ids = alarm_log_frame(_demo_network(), f)
+    >>> list(frame.columns), ids
+    (['t', 'R1'], ('t',))
+    """
+    import pandas as pd
+
+    try:
+        log = pd.read_parquet(path) if path.suffix.lower() == ".parquet" else pd.read_csv(path)
+    except (OSError, ValueError) as err:
+        raise DataError(f"--log {path}: cannot read the alarm log ({err})") from None
+    nodes = set(net.nodes)
+    alias = {}
+    for column in log.columns:
+        for suffix in ("_alarm", ":alarm"):
+            base = str(column)[: -len(suffix)]
+            if str(column).endswith(suffix) and base in nodes:
+                alias[column] = base
+    if alias:
+        log = log.drop(columns=[c for c in alias.values() if c in log.columns])
+        log = log.rename(columns=alias)
+    ids = tuple(c for c in log.columns if c in ID_COLUMNS and c not in nodes)
+    return log, ids
+
+
 def _load(path: str) -> Any:
     from prognosis.network import load_network
 
@@ -163,7 +225,8 @@ def _query(args: argparse.Namespace) -> int:
             raise DataError("--log: give either an alarm log or --evidence/--soft, not both")
         if not Path(args.log).is_file():
             raise DataError(f"--log {args.log}: no such file; expected a CSV alarm log")
-        table = diagnose_batch(net, args.log, engine=args.engine, targets=targets)
+        log, ids = alarm_log_frame(net, Path(args.log))
+        table = diagnose_batch(net, log, engine=args.engine, targets=targets, id_columns=ids)
         if args.out is not None:
             _write_table(table, Path(args.out))
             say(f"{len(table)} rows of posteriors written to {args.out}")

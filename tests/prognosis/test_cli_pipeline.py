@@ -198,3 +198,35 @@ def test_a_foreign_catalogue_error_names_the_file(capsys, tmp_path):
     assert code == 2 and "Rq" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "c").exists()
     _ = pd, Path
+
+
+def test_a_sensor_record_goes_through_residuals_to_posteriors(capsys, study, tmp_path):
+    """The planner's chain on recorded data: a simulated sensor record with a bearing
+    fault -> ``prognosis residuals --out`` (residuals and alarms over time) -> ``prognosis
+    query --log`` on the learned network, which reads that file as it is and blames the
+    bearing once ARR_j_m alarms."""
+    from bg_core.io import MODEL_DIR
+
+    record, res, post = tmp_path / "rec.csv", tmp_path / "res.csv", tmp_path / "post.csv"
+    faulty = tmp_path / "dc_bearing.toml"
+    faulty.write_text((MODEL_DIR / "dc_motor.toml").read_text().replace(
+        'b   = { value = 0.36e-3,', 'b   = { value = 6.36e-3,'))
+    assert run(capsys, "simulate", faulty, "--t-end", "1", "--out", record)[0] == 0
+    code, _, err = run(capsys, "residuals", "dc_motor", "--data", record, "--thresholds",
+                       _thresholds(study, tmp_path), "--persistence", "3", "--out", res)
+    assert code == 0, err
+    code, _, err = run(capsys, "query", study["net"], "--log", res, "--out", post)
+    assert code == 0, err
+    table = pd.read_csv(post)
+    frame = pd.read_csv(res)
+    assert len(table) == len(frame) and list(table["t"]) == list(frame["t"])
+    late = table[frame["ARR_j_m_alarm"].astype(bool) & ~frame["ARR_j_a_alarm"].astype(bool)]
+    assert len(late) and (late["bearing"] > late["armature"]).all()
+
+
+def _thresholds(study, tmp_path):
+    """The training campaign's thresholds as a residuals --thresholds file."""
+    cal = load_campaign_results(study["train"]).evaluator["calibration"]
+    path = tmp_path / "thr.json"
+    path.write_text(json.dumps(dict(cal["thresholds"]["nominal"])))
+    return path
