@@ -7,9 +7,10 @@ Three exact engines answer the same questions:
   same state names in the same order).  The converted net and the engine are built
   once per network and cached on it; each query only changes the evidence, so the join
   tree is reused.  A full component posterior is what every query here asks for, and
-  for that it measured 1.3-1.5x faster than LazyPropagation on the learned drive
-  network and 1.5-2.7x on 16 drives sharing a supply (benchmarks/bench_inference.py,
-  benchmarks/bench_prognosis.py).
+  for that it measured 1.2x faster than LazyPropagation on the learned drive network
+  (1.45 against 1.70 ms) and 1.5x on 16 drives sharing a supply (32 against 49 ms;
+  benchmarks/bench_prognosis.py).  A network whose components have a small joint
+  (:data:`JOINT_TARGET_LIMIT`) gets it as one joint posterior, marginalised here.
 - ``"pyagrum"``: the same with pyAgrum's ``LazyPropagation``, which computes what a
   query needs on demand (better for a few targets of a large network).
 - ``"pgmpy"``: pgmpy's ``VariableElimination``, the reference engine, reached through
@@ -59,6 +60,7 @@ with warnings.catch_warnings():
 
 __all__ = [
     "ENGINES",
+    "JOINT_TARGET_LIMIT",
     "Diagnosis",
     "diagnose",
     "propagation_paths",
