@@ -32,15 +32,14 @@ from typing import Any, overload
 
 import sympy
 
+from bg_core._structural import _isolating_msos, _msos
 from bg_core.dbg import (
     D,
     DiagnosticBondGraph,
     Int,
     Observer,
     _fault_order,
-    _isolating_msos,
     _Model,
-    _msos,
     _rank,
     _Ranking,
     diagnostic_bond_graph,
