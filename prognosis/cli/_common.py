@@ -59,14 +59,21 @@ def load_model_arg(path: str) -> Any:
     BondGraph
         The validated model.
     """
-    from bg_core.io import MODEL_DIR, load_model
+    from bg_core.io import load_model
+
+    return load_model(_resolve_model(path))
+
+
+def _resolve_model(path: str) -> Path:
+    """A model file path, or a shipped model's, for a name given on the command line."""
+    from bg_core.io import MODEL_DIR
 
     p = Path(path)
     if not p.exists() and not path.endswith(".toml") and (MODEL_DIR / f"{path}.toml").is_file():
         p = MODEL_DIR / f"{path}.toml"
     if p.is_dir():
         raise ModelFileError(f"{path}: is a directory, expected a model file (.toml)")
-    return load_model(p)
+    return p
 
 
 def check_out_path(path: str, suffixes: Sequence[str], what: str = "--out") -> Path:
@@ -211,11 +218,7 @@ def model_path_arg(path: str) -> Path:
     >>> model_path_arg("dc_motor").name
     'dc_motor.toml'
     """
-    from bg_core.io import MODEL_DIR
-
-    p = Path(path)
-    if not p.exists() and not path.endswith(".toml") and (MODEL_DIR / f"{path}.toml").is_file():
-        p = MODEL_DIR / f"{path}.toml"
+    p = _resolve_model(path)
     if not p.is_file():
         raise ModelFileError(f"{path}: no such model file; expected a .toml model or the name "
                              "of a shipped model")
