@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from bg_core.graph import BondGraph
 from bg_core.io import MODEL_DIR, load_model, loads_model
+from bg_core.resources import shipped_models
 
 __all__ = ["EXAMPLES", "load_example", "example_path", "rlc_ladder", "rlc_ladder_toml"]
 
@@ -26,7 +27,8 @@ def example_path(name: str) -> str:
     Parameters
     ----------
     name : str
-        Model name (a key of :data:`EXAMPLES`, or any file stem in ``data/models``).
+        Model name (a key of :data:`EXAMPLES`, or any file stem in the data folder's
+        ``models``).
 
     Returns
     -------
@@ -37,11 +39,16 @@ def example_path(name: str) -> str:
     ------
     KeyError
         If no such model is shipped.
+
+    Examples
+    --------
+    >>> example_path("series_rlc").endswith("series_rlc.toml")
+    True
     """
-    path = MODEL_DIR / f"{name}.toml"
-    if not path.is_file():
-        raise KeyError(f"no shipped model {name!r} (have: {', '.join(sorted(EXAMPLES))})")
-    return str(path)
+    if name not in shipped_models():
+        raise KeyError(f"no shipped model {name!r} in {MODEL_DIR} "
+                       f"(have: {', '.join(shipped_models()) or 'none'})")
+    return str(MODEL_DIR / f"{name}.toml")
 
 
 def load_example(name: str) -> BondGraph:

@@ -35,6 +35,7 @@ from bg_core.elements import ELEMENT_SPECS, LAW_SYMBOLS, Input, Law, Sensor, mak
 from bg_core.exceptions import BondError, BondGraphError, ModelFileError
 from bg_core.expressions import parse_expression
 from bg_core.graph import BondGraph
+from bg_core.resources import CAPSULE_DIR, DATA_DIR, MODEL_DIR, resolve_inside
 from bg_core.types import ElementKind, Parameter, Port
 
 __all__ = [
@@ -47,9 +48,6 @@ __all__ = [
     "equations_to_json",
 ]
 
-DATA_DIR = Path(os.environ.get("BG_PROGNOSIS_DATA", Path(__file__).resolve().parent.parent / "data"))
-CAPSULE_DIR = DATA_DIR / "capsules"
-MODEL_DIR = DATA_DIR / "models"
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _END = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z0-9_]+)*$")
@@ -95,18 +93,35 @@ def _parse_toml(text: str, where: str) -> dict[str, Any]:
         raise _fail(where, f"malformed TOML: {err}") from None
 
 
-def _find_capsule(ref: str, base_dir: Path, library: Sequence[Path], where: str) -> Path:
+def _find_capsule(ref: str, base_dir: Path, library: Sequence[Path], roots: Sequence[Path],
+                  where: str) -> Path:
+    """The capsule file a reference names, confined to ``roots`` (symlinks followed)."""
     if not isinstance(ref, str) or not ref:
         raise _fail(where, f"'capsule' must be a capsule name or a path, found {ref!r}")
+    shown = repr(ref if len(ref) <= 60 else f"{ref[:57]}...")
+    if "\0" in ref:
+        raise _fail(where, f"capsule {shown}: expected a name or a path, found a NUL character")
+    explicit = ref.endswith(".toml") or "/" in ref or os.sep in ref
     cand = []
-    if ref.endswith(".toml") or "/" in ref or os.sep in ref:
+    if explicit:
         cand.append((base_dir / ref) if not Path(ref).is_absolute() else Path(ref))
     else:
         cand.append(base_dir / f"{ref}.toml")
         cand.extend(Path(d) / f"{ref}.toml" for d in library)
-    for c in cand:
-        if c.is_file():
-            return c.resolve()
+    try:
+        for c in cand:
+            real = resolve_inside(c, roots)
+            if real is None and (explicit or c.is_symlink() or c.exists()):
+                allowed = " or ".join(dict.fromkeys(str(Path(r).resolve()) for r in roots))
+                raise _fail(where, f"capsule {shown} resolves to {str(c.resolve())!r}, outside the "
+                                   f"folders capsules may come from (the capsule library and the "
+                                   f"model's own folder, with their subfolders: {allowed})")
+            if real is not None and real.is_file():
+                return real
+    except (OSError, RuntimeError) as err:
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+        size = f" ({len(ref)} characters)" if len(ref) > 60 else ""
+        raise _fail(where, f"capsule {shown}{size} cannot be looked up: {reason}") from None
     raise _fail(where, f"capsule {ref!r} not found (looked in {', '.join(str(c.parent) for c in cand)})")
 
 
@@ -128,22 +143,25 @@ def _merge(base: dict[str, Any], derived: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _resolve_extends(data: dict[str, Any], path: Path, library: Sequence[Path], where: str,
-                     depth: int) -> dict[str, Any]:
+def _resolve_extends(data: dict[str, Any], path: Path, library: Sequence[Path],
+                     roots: Sequence[Path], where: str, depth: int) -> dict[str, Any]:
     model = data.get("model", {})
     if not isinstance(model, dict) or "extends" not in model:
         return data
     if depth > _MAX_DEPTH:
         raise _fail(where, f"'extends' nests more than {_MAX_DEPTH} levels (a cycle?)")
-    base_path = _find_capsule(model["extends"], path.parent, library, f"{where}: [model] extends")
+    base_path = _find_capsule(model["extends"], path.parent, library, roots,
+                              f"{where}: [model] extends")
     base = _read_toml(base_path, str(base_path))
-    base = _resolve_extends(base, base_path, library, str(base_path), depth + 1)
+    base = _resolve_extends(base, base_path, library, roots, str(base_path), depth + 1)
     return _merge(base, data)
 
 
 class _Loader:
-    def __init__(self, library: Sequence[Path]) -> None:
+    def __init__(self, library: Sequence[Path], roots: Sequence[Path] = ()) -> None:
         self.library = list(library)
+        # Capsule files may come from these folders (and their subfolders) only.
+        self.roots = [*roots, *self.library]
         self.flat = _Flat()
         self.model_name = "model"
         self.description = ""
@@ -156,7 +174,7 @@ class _Loader:
             raise _fail(where, f"capsules nest more than {_MAX_DEPTH} levels (a cycle?)")
         base_dir = path.parent if path is not None else Path.cwd()
         if path is not None:
-            data = _resolve_extends(data, path, self.library, where, 0)
+            data = _resolve_extends(data, path, self.library, self.roots, where, 0)
         unknown = sorted(set(data) - _TOP_KEYS)
         if unknown:
             raise _fail(where, f"unknown top-level key {unknown[0]!r} "
@@ -244,7 +262,7 @@ class _Loader:
             for k, v in spec.items():
                 if k not in _SUB_KEYS:
                     params[k] = v
-            cpath = _find_capsule(spec["capsule"], base_dir, self.library, w)
+            cpath = _find_capsule(spec["capsule"], base_dir, self.library, self.roots, w)
             cdata = _read_toml(cpath, str(cpath))
             sub_ports[inst] = self.collect(
                 cdata, cpath, str(cpath), f"{p}{inst}.", params, dict(spec.get("inputs", {})),
@@ -577,9 +595,14 @@ def loads_model(text: str, *, name: str = "<string>",
 def _load(data: dict[str, Any], path: Path | None, where: str,
           library: Sequence[str | os.PathLike[str]]) -> BondGraph:
     lib = [Path(x) for x in library] + [CAPSULE_DIR]
-    loader = _Loader(lib)
+    loader = _Loader(lib, [path.parent if path is not None else Path.cwd()])
     try:
         loader.collect(data, path, where, "", {}, {}, "", 0)
+        if not loader.flat.elements and not loader.flat.bonds:
+            what = "the file holds nothing but whitespace or comments" if not data else \
+                "no elements and no bonds"
+            raise _fail(where, f"empty model: {what} (expected an [elements] table and a "
+                               "bonds list)")
         bg = loader.build()
         bg.validate()
     except BondGraphError as err:

@@ -29,21 +29,38 @@ def say(text: str = "") -> None:
     print(text)
 
 
+#: The shipped model taken when none is named (the EMU traction drive).
+DEFAULT_MODEL = "emu_traction"
+__all__.append("DEFAULT_MODEL")
+
+
 def default_model() -> str:
-    """Path of the embedded default model (the EMU traction drive, or the DC motor).
+    """Path of the embedded default model, :data:`DEFAULT_MODEL` in the data folder.
 
     Returns
     -------
     str
         A model file path.
-    """
-    from bg_core.io import MODEL_DIR
 
-    for name in ("emu_traction", "dc_motor"):
-        p = MODEL_DIR / f"{name}.toml"
-        if p.is_file():
-            return str(p)
-    raise ModelFileError(f"no default model found in {MODEL_DIR}")
+    Raises
+    ------
+    ModelFileError
+        If the data folder does not hold it.
+    """
+    from bg_core.resources import MODEL_DIR, shipped_models
+
+    if DEFAULT_MODEL in shipped_models():
+        return str(MODEL_DIR / f"{DEFAULT_MODEL}.toml")
+    raise ModelFileError(f"{MODEL_DIR}: no default model {DEFAULT_MODEL}.toml there "
+                         f"({_shipped_text()})")
+
+
+def _shipped_text() -> str:
+    """The shipped model names, for messages."""
+    from bg_core.resources import MODEL_DIR, shipped_models
+
+    names = shipped_models()
+    return f"shipped models: {', '.join(names)}" if names else f"no models in {MODEL_DIR}"
 
 
 def load_model_arg(path: str) -> Any:
@@ -65,14 +82,21 @@ def load_model_arg(path: str) -> Any:
 
 
 def _resolve_model(path: str) -> Path:
-    """A model file path, or a shipped model's, for a name given on the command line."""
-    from bg_core.io import MODEL_DIR
+    """A model file path, or a shipped model's, for a name given on the command line.
+
+    A name that is no existing file is looked up among the files of the data folder's
+    ``models`` (never as a path below it).
+    """
+    from bg_core.resources import MODEL_DIR, shipped_models
 
     p = Path(path)
-    if not p.exists() and not path.endswith(".toml") and (MODEL_DIR / f"{path}.toml").is_file():
+    if not p.exists() and path in shipped_models():
         p = MODEL_DIR / f"{path}.toml"
     if p.is_dir():
         raise ModelFileError(f"{path}: is a directory, expected a model file (.toml)")
+    if not p.exists() and p.suffix != ".toml":
+        raise ModelFileError(f"{path}: no such model file, nor a shipped model name "
+                             f"({_shipped_text()})")
     return p
 
 
@@ -221,7 +245,7 @@ def model_path_arg(path: str) -> Path:
     p = _resolve_model(path)
     if not p.is_file():
         raise ModelFileError(f"{path}: no such model file; expected a .toml model or the name "
-                             "of a shipped model")
+                             f"of a shipped model ({_shipped_text()})")
     return p.resolve()
 
 
