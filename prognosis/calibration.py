@@ -16,16 +16,36 @@ from typing import Any
 
 from prognosis.exceptions import CampaignError
 
-__all__ = ["Reference", "Calibration"]
+__all__ = ["FORMAT_VERSION", "Reference", "Calibration", "reference_key"]
 
 _FORMAT = "bg-prognosis calibration"
-_VERSION = 1
+#: Version of the calibration's JSON format (also the evaluator record's version).
+FORMAT_VERSION = 1
 
 
 # --------------------------------------------------------------------------- values
 
 
-def _key(profile: str, load_factor: float) -> str:
+def reference_key(profile: str, load_factor: float) -> str:
+    """The key of one operating point's reference in :attr:`Calibration.references`.
+
+    Parameters
+    ----------
+    profile : str
+        Profile name.
+    load_factor : float
+        Load factor.
+
+    Returns
+    -------
+    str
+        ``"<profile>@<load factor>"``.
+
+    Examples
+    --------
+    >>> reference_key("cruise", 1)
+    'cruise@1.0'
+    """
     return f"{profile}@{float(load_factor)!r}"
 
 
@@ -210,7 +230,7 @@ class Calibration:
         """
         return {
             "format": _FORMAT,
-            "format_version": _VERSION,
+            "format_version": FORMAT_VERSION,
             "model": self.model,
             "model_sha256": self.model_sha256,
             "residuals": list(self.residuals),
@@ -261,9 +281,9 @@ class Calibration:
         ...     print(err)
         calibration: expected format 'bg-prognosis calibration' version 1, found 'x' version None
         """
-        if data.get("format") != _FORMAT or data.get("format_version") != _VERSION:
+        if data.get("format") != _FORMAT or data.get("format_version") != FORMAT_VERSION:
             raise CampaignError(
-                f"calibration: expected format {_FORMAT!r} version {_VERSION}, found "
+                f"calibration: expected format {_FORMAT!r} version {FORMAT_VERSION}, found "
                 f"{data.get('format')!r} version {data.get('format_version')!r}"
             )
         try:

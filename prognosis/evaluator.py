@@ -15,26 +15,14 @@ deviation bands from nominal Monte Carlo scenarios; the value it returns,
 Operating points and the simulation window
 ------------------------------------------
 An :class:`~prognosis.campaign.OperatingPoint` names a *profile*, a window of the model's
-default run, and a *load factor*.  :data:`PROFILES` gives the window start per profile.
-For the EMU traction drive (``data/models/emu_traction.toml``: 1 s DC pre-magnetisation,
-V/f ramp at 4 Hz/s to the 60 Hz base frequency, 49 km/h at 16 s, field weakening to
-100 Hz and 81 km/h at 36 s, then cruise):
-
-=================  ========  ===================================================
-profile            start, s  state of the drive at the window start
-=================  ========  ===================================================
-``accelerating``   8         constant-flux ramp, 23 km/h, 28 Hz
-``field_weakening``  25      field weakening, 62 km/h, 75 Hz
-``cruise``         40        cruise at 100 Hz, 82 km/h
-``nominal``        0         generic fallback: the model's run from t = 0
-=================  ========  ===================================================
-
-The load factor multiplies the model's load parameter (:data:`LOAD_PARAMETER`,
-``car.M_c``, the car mass per driven axle: passenger load) in the simulation and, as a
-known quantity (air-spring pressure), in the ARRs.  The wheel's normal load
-``wheel.N = car.M_c*car.g_n`` is substituted into the equations when the model is loaded,
-so it follows the override.  A model without the load parameter accepts only load
-factor 1.
+default run, and a *load factor*.  The model's campaign specification
+(:mod:`prognosis.campaign_spec`, ``data/campaigns/<model>.toml``) gives the window start
+per profile (``nominal``, t = 0, in the generic specification) and the model's *load
+parameter*, which the load factor multiplies in the simulation and, as a known quantity,
+in the ARRs (on the EMU traction drive ``car.M_c``, the car mass per driven axle, known
+from the air-spring pressure; the wheel's normal load ``wheel.N = car.M_c*car.g_n`` is
+substituted into the equations when the model is loaded, so it follows the override).
+A model without a load parameter accepts only load factor 1.
 
 For each (profile, load factor) one *reference run* with nominal parameters from t = 0
 to the window start (rtol 1e-8) gives the start state ``x0``; every scenario simulates
@@ -89,11 +77,9 @@ References
 
 from __future__ import annotations
 
-import hashlib
-import math
-import os
+import dataclasses
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -101,7 +87,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from prognosis.calibration import _VERSION, Calibration, Reference, _key
+from prognosis._model_setup import (
+    ModelSetup,
+    Settings,
+    model_setup,
+    prime_start_states,
+    reference_run,
+)
+from prognosis._scenario_batch import group_scenarios, persistent, simulate_group
+from prognosis.calibration import FORMAT_VERSION, Calibration, Reference, reference_key
 from prognosis.campaign import (
     STATUS_FAILED,
     STATUS_OK,
@@ -111,14 +105,12 @@ from prognosis.campaign import (
     OperatingPoint,
     build_campaign,
 )
-from prognosis.catalogue import FaultCatalogue, FaultMode, load_catalogue
+from prognosis.campaign_spec import CampaignSpec, spec_for_model
+from prognosis.catalogue import FaultCatalogue, load_catalogue
 from prognosis.exceptions import CampaignError
+from prognosis.nominal_calibration import calibrate, default_sensor_noise
 
 __all__ = [
-    "PROFILES",
-    "LOAD_PARAMETER",
-    "TRACTION_OPERATING_POINTS",
-    "HELD_OUT_OPERATING_POINTS",
     "Reference",
     "Calibration",
     "ScenarioEvaluator",
@@ -129,677 +121,6 @@ __all__ = [
     "default_campaign",
     "training_table",
 ]
-
-#: Window start (s of model time) per profile name.  The traction profiles are windows of
-#: the default V/f start-up of ``emu_traction``; ``nominal`` (t = 0) is the generic
-#: fallback for any model.
-PROFILES: Mapping[str, float] = {
-    "nominal": 0.0,
-    "accelerating": 8.0,
-    "field_weakening": 25.0,
-    "cruise": 40.0,
-}
-
-#: The parameter the load factor multiplies (when the model has it).
-LOAD_PARAMETER = "car.M_c"
-
-#: Training operating points of the traction drive (rated load, and a light and a crush
-#: load on the ramps).
-TRACTION_OPERATING_POINTS: tuple[OperatingPoint, ...] = (
-    OperatingPoint("accelerating", 1.0, "accelerating"),
-    OperatingPoint("field_weakening", 1.1, "field_weakening"),
-    OperatingPoint("cruise", 0.9, "cruise"),
-)
-
-#: Held-out operating points (same profiles, other loads).
-HELD_OUT_OPERATING_POINTS: tuple[OperatingPoint, ...] = (
-    OperatingPoint("accelerating_heavy", 1.15, "accelerating"),
-    OperatingPoint("field_weakening_light", 0.95, "field_weakening"),
-    OperatingPoint("cruise_rated", 1.0, "cruise"),
-)
-
-_REFERENCE_RTOL = 1e-8
-_REFERENCE_ATOL = 1e-8
-_THRESHOLD_FLOOR = 1e-12
-
-
-# --------------------------------------------------------------------------- model setup
-
-
-@dataclass(eq=False)
-class _Setup:
-    """Everything compiled for one model file in this process."""
-
-    path: str
-    sha256: str
-    name: str
-    bg: Any
-    kernel: Any
-    ev: Any
-    param_names: tuple[str, ...]
-    nominal: np.ndarray
-    state_names: tuple[str, ...]
-    sensors: tuple[str, ...]  # sorted diagnostic sensors
-    outputs: tuple[str, ...]  # model outputs that are not measured
-    sensor_index: np.ndarray  # into BatchResult.y, per sensor
-    output_index: np.ndarray
-    command_params: frozenset[str]
-    input_funcs: Mapping[str, Any]
-    references: dict[Any, Reference] = field(default_factory=dict)
-
-
-_SETUPS: dict[tuple[str, str], _Setup] = {}
-
-
-def _file_hash(path: Path) -> str:
-    try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
-    except OSError as err:
-        raise CampaignError(f"{path}: cannot read the model file ({err.strerror})") from err
-
-
-def _setup(model_path: str | PathLike[str]) -> _Setup:
-    """Load, derive and compile a model once per process (the kernel has a disk cache)."""
-    import sympy
-
-    from bg_core.arr import derive_arrs
-    from bg_core.batch import compile_batch
-    from bg_core.causality import assign_causality
-    from bg_core.equations import derive_state_equations
-    from bg_core.io import load_model
-    from bg_core.residuals import compile_residuals
-
-    path = Path(model_path)
-    if not path.is_file():
-        raise CampaignError(f"{path}: model file not found; expected a model TOML file")
-    digest = _file_hash(path)
-    key = (str(path.resolve()), digest)
-    if key in _SETUPS:
-        return _SETUPS[key]
-    bg = load_model(path)
-    eqs = derive_state_equations(bg, assign_causality(bg))
-    sensors = tuple(sorted(n for n, s in bg.sensors.items() if s.diagnostic))
-    if not sensors:
-        raise CampaignError(f"{path}: the model has no sensors, so it has no residuals")
-    arrs = derive_arrs(bg)
-    ev = compile_residuals(arrs)
-    outs = list(eqs.outputs)
-    missing = [s for s in sensors if s not in outs]
-    if missing:
-        raise CampaignError(f"{path}: sensor {missing[0]!r} is not a simulated output")
-    outputs = tuple(o for o in outs if o not in sensors)
-    param_names = tuple(p.name for p in eqs.params)
-    psyms = [sympy.Symbol(p) for p in param_names]
-    command: set[str] = set()
-    funcs = {}
-    from bg_core.dbg import T
-
-    for name, expr in ev.input_exprs.items():
-        command |= {s.name for s in expr.free_symbols if s.name in param_names}
-        funcs[name] = sympy.lambdify([T, *psyms], expr, modules="numpy", docstring_limit=0)
-    setup = _Setup(
-        path=str(path.resolve()),
-        sha256=digest,
-        name=bg.name,
-        bg=bg,
-        kernel=compile_batch(eqs),
-        ev=ev,
-        param_names=param_names,
-        nominal=np.asarray(eqs.param_values, dtype=float),
-        state_names=tuple(s.name for s in eqs.states),
-        sensors=sensors,
-        outputs=outputs,
-        sensor_index=np.array([outs.index(s) for s in sensors], dtype=int),
-        output_index=np.array([outs.index(o) for o in outputs], dtype=int),
-        command_params=frozenset(command),
-        input_funcs=funcs,
-    )
-    if len(_SETUPS) >= 8:
-        _SETUPS.pop(next(iter(_SETUPS)))
-    _SETUPS[key] = setup
-    return setup
-
-
-@dataclass(frozen=True, slots=True)
-class _Settings:
-    duration: float
-    n_points: int
-    settle: float
-    drift_step: float
-    load_parameter: str | None
-    rtol: float
-    atol: float
-    method: str
-    threads: int
-    max_steps: int
-
-
-def _load_param(setup: _Setup, requested: str | None) -> str | None:
-    return requested if requested in setup.param_names else None
-
-
-def _nominal_vector(setup: _Setup, st: _Settings, load_factor: float, where: str
-                    ) -> np.ndarray:
-    p = setup.nominal.copy()
-    if st.load_parameter is not None:
-        p[setup.param_names.index(st.load_parameter)] *= load_factor
-    elif load_factor != 1.0:
-        raise CampaignError(
-            f"{where}: load factor {load_factor!r} but model {setup.name!r} has no load "
-            f"parameter {LOAD_PARAMETER!r}; use load_factor 1.0")
-    return p
-
-
-def _window(st: _Settings, t_start: float) -> np.ndarray:
-    return np.linspace(t_start, t_start + st.duration, st.n_points)
-
-
-def _reference(setup: _Setup, st: _Settings, profile: str, t_start: float,
-               load_factor: float, stored: Mapping[str, Reference]) -> Reference:
-    from bg_core.batch import simulate_batch
-
-    key = _key(profile, load_factor)
-    if key in stored:
-        return stored[key]
-    memo = (key, t_start, st)
-    if memo in setup.references:
-        return setup.references[memo]
-    p = _nominal_vector(setup, st, load_factor, f"operating point with profile {profile!r}")
-    x0 = np.zeros(len(setup.state_names))
-    x0_key = ("x0", float(t_start), float(load_factor), st.load_parameter)
-    if x0_key in setup.references:
-        x0 = np.asarray(setup.references[x0_key].x0)
-    elif t_start > 0:
-        r0 = simulate_batch(setup.kernel, p[None, :], t_start, n_points=2,
-                            rtol=_REFERENCE_RTOL, atol=_REFERENCE_ATOL, workers=1,
-                            max_steps=50_000_000)
-        if not r0.success[0]:
-            raise CampaignError(f"model {setup.name!r}: the reference run to t = {t_start:g} s "
-                                f"failed ({r0.message[0]})")
-        x0 = np.asarray(r0.x[0, -1], dtype=float)
-        setup.references[x0_key] = Reference(profile, float(load_factor),
-                                             tuple(float(v) for v in x0), {}, {})
-    r1 = simulate_batch(setup.kernel, p[None, :], t_start + st.duration, t_start=t_start,
-                        t_eval=_window(st, t_start), x0=x0, rtol=_REFERENCE_RTOL,
-                        atol=_REFERENCE_ATOL, workers=1, max_steps=50_000_000)
-    if not r1.success[0]:
-        raise CampaignError(f"model {setup.name!r}: the reference window at t = {t_start:g} s "
-                            f"failed ({r1.message[0]})")
-    k0 = _settle_index(r1.t, st.settle)
-    y = r1.y[0, k0:][:, setup.output_index]
-    ref = Reference(
-        profile, float(load_factor), tuple(float(v) for v in x0),
-        {o: float(y[:, i].mean()) for i, o in enumerate(setup.outputs)},
-        {o: max(float(np.sqrt(np.mean(y[:, i] ** 2))), _THRESHOLD_FLOOR)
-         for i, o in enumerate(setup.outputs)},
-    )
-    setup.references[memo] = ref
-    return ref
-
-
-def prime_start_states(
-    model: str | PathLike[str],
-    operating_points: Iterable[OperatingPoint],
-    *,
-    profiles: Mapping[str, float] = PROFILES,
-    include_rated: bool = True,
-    workers: int | None = None,
-) -> int:
-    """Run the reference start-ups of several operating points at once, in threads.
-
-    Every operating point needs the state its window starts from: a tight-tolerance run
-    with nominal parameters from standstill to the window start (up to 40 s of model
-    time for the cruise profile, a few seconds of wall time each).  One by one, the
-    training and held-out operating points of the traction drive cost about 35 s;
-    here the runs that share a start time go as lanes of one batch call, and the calls
-    run in parallel threads (the compiled kernel releases the GIL), which the later
-    :func:`calibrate`, :func:`default_sensor_noise` and :func:`with_references` calls
-    then find in this process's cache.
-
-    Parameters
-    ----------
-    model : str or path-like
-        The model file.
-    operating_points : iterable of OperatingPoint
-        Operating points whose start states to compute.
-    profiles : mapping of str to float
-        Window start per profile.
-    include_rated : bool
-        Also the rated load (load factor 1) of every profile used, which
-        :func:`default_sensor_noise` needs.
-    workers : int, optional
-        Threads (default: one per core).
-
-    Returns
-    -------
-    int
-        Number of start states computed (those already cached are skipped).
-
-    Raises
-    ------
-    CampaignError
-        On an unknown profile or a failed reference run.
-
-    Examples
-    --------
-    >>> from bg_core.io import MODEL_DIR
-    >>> prime_start_states(MODEL_DIR / "dc_motor.toml", [OperatingPoint()])  # t = 0: none
-    0
-    """
-    import concurrent.futures as cf
-
-    from bg_core.batch import simulate_batch
-
-    setup = _setup(model)
-    load_param = _load_param(setup, LOAD_PARAMETER)
-    st = _Settings(0.5, 2, 0.0, 0.5, load_param, 1e-6, 1e-6, "auto", 1, 1_000_000)
-    wanted: dict[float, set[float]] = {}
-    for op in operating_points:
-        t0 = _profile_start(op.profile, profiles)
-        if t0 > 0:
-            wanted.setdefault(t0, set()).add(float(op.load_factor))
-            if include_rated:
-                wanted[t0].add(1.0)
-    jobs = []
-    for t0, loads in sorted(wanted.items(), reverse=True):
-        todo = sorted(lf for lf in loads if ("x0", t0, lf, load_param) not in setup.references)
-        if todo:
-            jobs.append((t0, todo))
-
-    def run(job: tuple[float, list[float]]) -> tuple[float, list[float], Any]:
-        t0, loads = job
-        p = np.stack([_nominal_vector(setup, st, lf, "start state") for lf in loads])
-        return t0, loads, simulate_batch(setup.kernel, p, t0, n_points=2,
-                                         rtol=_REFERENCE_RTOL, atol=_REFERENCE_ATOL,
-                                         workers=1, max_steps=50_000_000)
-
-    n_threads = max(1, min(len(jobs), workers or os.cpu_count() or 1))
-    done = 0
-    with cf.ThreadPoolExecutor(n_threads) as pool:
-        for t0, loads, r in pool.map(run, jobs):
-            for k, lf in enumerate(loads):
-                if not r.success[k]:
-                    raise CampaignError(f"model {setup.name!r}: the reference run to t = "
-                                        f"{t0:g} s at load {lf:g} failed ({r.message[k]})")
-                setup.references[("x0", t0, lf, load_param)] = Reference(
-                    "", lf, tuple(float(v) for v in r.x[k, -1]), {}, {})
-                done += 1
-    return done
-
-
-def _settle_index(t: np.ndarray, settle: float) -> int:
-    return int(np.searchsorted(t, t[0] + settle - 1e-12))
-
-
-# --------------------------------------------------------------------------- core
-
-
-@dataclass(frozen=True, slots=True)
-class _Group:
-    """Raw results of one operating point's scenarios."""
-
-    t: np.ndarray  # window times (absolute)
-    ok: np.ndarray  # (n,) bool
-    messages: list[str]
-    residuals: np.ndarray  # (n_arr, n, n_post) after the settle time
-    outputs_mean: np.ndarray  # (n, n_out)
-    t_post: np.ndarray  # times after settle, relative to the window start
-
-
-def _scenario_changes(setup: _Setup, st: _Settings, s: FaultScenario, p: np.ndarray,
-                      t_start: float) -> tuple[list[tuple[float, dict[str, float]]], str]:
-    """Parameter changes of a scenario's parameter faults (absolute times); modifies ``p``
-    for faults from the window start.  Returns (changes, problem message or '')."""
-    index = {n: i for i, n in enumerate(setup.param_names)}
-    changes: list[tuple[float, dict[str, float]]] = []
-    for f in s.faults:
-        if f.parameter is None:
-            continue
-        if f.parameter not in index:
-            return [], f"fault {f.fault!r}: the model has no parameter {f.parameter!r}"
-        base = float(p[index[f.parameter]])
-        t0 = float(f.onset)
-        if f.kind == "drift":
-            n_steps = max(1, math.ceil((st.duration - t0) / st.drift_step))
-            steps = [(t0 + k * st.drift_step,
-                      float(f.apply(base, t0 + (k + 0.5) * st.drift_step)))
-                     for k in range(n_steps) if t0 + k * st.drift_step < st.duration]
-        else:
-            steps = [(t0, float(f.apply(base, t0)))]
-        for tc, val in steps:
-            if not math.isfinite(val):
-                return [], (f"invalid input: fault {f.fault!r} sets {f.parameter!r} to {val}")
-            changes.append((t_start + tc, {f.parameter: val}))
-    return changes, ""
-
-
-def _override_arrays(ov: Mapping[str, float]) -> tuple[Sequence[str], Sequence[float]]:
-    """Names and values of a scenario's overrides (the campaign's draws, read in bulk)."""
-    names = getattr(ov, "_names", None)
-    values = getattr(ov, "_values", None)
-    if names is not None and values is not None:
-        return names, values.tolist()
-    return list(ov.keys()), [float(ov[k]) for k in ov]
-
-
-def _simulate_group(setup: _Setup, st: _Settings, scenarios: Sequence[FaultScenario],
-                    t_start: float, ref: Reference, load_factor: float) -> _Group:
-    """Simulate one operating point's scenarios, corrupt the readings, evaluate the ARRs."""
-    from bg_core.batch import simulate_batch
-
-    n = len(scenarios)
-    index = {nm: i for i, nm in enumerate(setup.param_names)}
-    P = np.repeat(_nominal_vector(setup, st, load_factor, "scenario")[None, :], n, axis=0)
-    lp = index.get(st.load_parameter) if st.load_parameter else None
-    problems = [""] * n
-    changes: list[list[tuple[float, dict[str, float]]]] = []
-    for k, s in enumerate(scenarios):
-        ov = s.overrides
-        names, values = _override_arrays(ov)
-        for name, value in zip(names, values, strict=True):
-            j = index.get(name)
-            if j is None or name in setup.command_params:
-                continue
-            P[k, j] = float(value) * (load_factor if j == lp else 1.0)
-        ch, problem = _scenario_changes(setup, st, s, P[k], t_start)
-        if problem:
-            problems[k] = problem
-            P[k, 0] = math.nan  # the batch engine marks the lane failed
-            ch = []
-        changes.append(ch)
-    te = _window(st, t_start)
-    res = simulate_batch(setup.kernel, P, t_start + st.duration, t_start=t_start, t_eval=te,
-                         x0=np.asarray(ref.x0), changes=changes, method=st.method,
-                         rtol=st.rtol, atol=st.atol, workers=st.threads,
-                         max_steps=st.max_steps)
-    ok = np.asarray(res.success, dtype=bool).copy()
-    messages = [problems[k] or ("" if ok[k] else res.message[k]) for k in range(n)]
-    y = res.y  # (n, nt, ny)
-    Y = np.ascontiguousarray(np.moveaxis(y[:, :, setup.sensor_index], 2, 0))  # (ns, n, nt)
-    ok &= np.isfinite(Y).all(axis=(0, 2))
-    t_rel = te - t_start
-    sens_pos = {nm: i for i, nm in enumerate(setup.sensors)}
-    for k, s in enumerate(scenarios):
-        if not ok[k]:
-            Y[:, k, :] = 0.0
-            if not messages[k]:
-                messages[k] = "non-finite sensor reading"
-            continue
-        for f in s.faults:
-            if f.sensor is not None and f.sensor in sens_pos:
-                i = sens_pos[f.sensor]
-                Y[i, k] = f.apply(Y[i, k], t_rel)
-        std = np.array([float(s.sensor_noise.get(nm, 0.0)) for nm in setup.sensors])
-        if np.any(std > 0):
-            rng = np.random.default_rng(s.seed)
-            Y[:, k, :] += std[:, None] * rng.standard_normal((len(setup.sensors), te.size))
-    ev = setup.ev
-    signals = {nm: Y[sens_pos[nm]] for nm in ev.sensors}
-    pv = dict(zip(setup.param_names, _nominal_vector(setup, st, load_factor, "scenario"),
-                  strict=True))
-    pargs = [pv[nm] for nm in setup.param_names]
-    for nm in ev.inputs:
-        signals[nm] = np.broadcast_to(np.asarray(setup.input_funcs[nm](te, *pargs), float),
-                                      te.shape)
-    initial = dict(zip(setup.state_names, ref.x0, strict=True))
-    params = {st.load_parameter: pv[st.load_parameter]} if st.load_parameter else None
-    r = ev(te, signals, params=params, initial=initial)  # (n_arr, n, nt)
-    k0 = _settle_index(te, st.settle)
-    r = r[:, :, k0:]
-    r[:, ~ok, :] = np.nan
-    outs = (y[:, k0:, :][:, :, setup.output_index].mean(axis=1) if setup.outputs
-            else np.zeros((n, 0)))
-    outs[~ok] = np.nan
-    return _Group(te, ok, messages, r, outs, t_rel[k0:])
-
-
-def _persistent(a: np.ndarray, p: int) -> np.ndarray:
-    """min(a[t], ..., a[t+p-1]) along the last axis (length n - p + 1)."""
-    m = a[..., : a.shape[-1] - p + 1].copy()
-    for j in range(1, p):
-        np.minimum(m, a[..., j : a.shape[-1] - p + 1 + j], out=m)
-    return m
-
-
-def _groups(scenarios: Sequence[FaultScenario]) -> dict[tuple[str, float], list[int]]:
-    out: dict[tuple[str, float], list[int]] = {}
-    for k, s in enumerate(scenarios):
-        op = s.operating_point
-        out.setdefault((op.profile, float(op.load_factor)), []).append(k)
-    return out
-
-
-# --------------------------------------------------------------------------- calibration
-
-
-def default_sensor_noise(model: str | PathLike[str], *, profiles: Iterable[str] = ("nominal",),
-                         duration: float = 0.5, n_points: int = 501) -> dict[str, float]:
-    """Default white measurement noise per sensor, by the sensor's unit.
-
-    Currents (A): 0.5 % of the largest absolute reading over the nominal reference
-    windows of ``profiles``; voltages (V): 0.1 % of it (phase voltages are sensed per PWM
-    period by the inverter's own voltage measurement, far less noisy than a sampled
-    current, and integrated in the flux ARRs, where their noise is a random walk);
-    rotational speeds (rad/s): 0.05 rad/s; train speed (m/s): 0.002 m/s (a Doppler
-    radar's resolution); any other unit: 0.5 % of the largest reading.
-
-    Parameters
-    ----------
-    model : str or path-like
-        The model file.
-    profiles : iterable of str
-        Profiles (keys of :data:`PROFILES`) whose reference windows give the ranges.
-    duration : float
-        Window length, s.
-    n_points : int
-        Samples per window.
-
-    Returns
-    -------
-    dict of str to float
-        Standard deviation per sensor, in sensor units.
-
-    Raises
-    ------
-    CampaignError
-        On an unknown profile or a missing model file.
-
-    Examples
-    --------
-    >>> from bg_core.io import MODEL_DIR
-    >>> noise = default_sensor_noise(MODEL_DIR / "dc_motor.toml")
-    >>> noise["w"]
-    0.05
-    """
-    from bg_core.batch import simulate_batch
-
-    setup = _setup(model)
-    st = _Settings(duration, n_points, 0.0, duration, _load_param(setup, LOAD_PARAMETER),
-                   1e-6, 1e-6, "auto", 1, 1_000_000)
-    peak = np.zeros(len(setup.sensors))
-    for prof in profiles:
-        t_start = _profile_start(prof, PROFILES)
-        ref = _reference(setup, st, prof, t_start, 1.0, {})
-        r = simulate_batch(setup.kernel, _nominal_vector(setup, st, 1.0, "noise")[None, :],
-                           t_start + duration, t_start=t_start, n_points=n_points,
-                           x0=np.asarray(ref.x0), workers=1)
-        peak = np.maximum(peak, np.nanmax(np.abs(r.y[0][:, setup.sensor_index]), axis=0))
-    out = {}
-    for i, name in enumerate(setup.sensors):
-        unit = (setup.bg.sensors[name].unit or "").replace(" ", "")
-        if unit == "rad/s":
-            out[name] = 0.05
-        elif unit == "m/s":
-            out[name] = 0.002
-        else:
-            share = 0.001 if unit == "V" else 0.005
-            out[name] = float(f"{share * max(float(peak[i]), 1e-9):.3g}")
-    return out
-
-
-def _profile_start(profile: str, profiles: Mapping[str, float]) -> float:
-    if profile not in profiles:
-        raise CampaignError(
-            f"operating point profile {profile!r} is unknown; expected one of "
-            f"{', '.join(sorted(profiles))}")
-    return float(profiles[profile])
-
-
-def calibrate(
-    model: str | PathLike[str],
-    *,
-    operating_points: Sequence[OperatingPoint] = (OperatingPoint(),),
-    n_nominal: int = 64,
-    seed: int = 0,
-    duration: float = 0.5,
-    n_points: int = 501,
-    settle: float = 0.05,
-    persistence: int = 3,
-    false_alarm: float = 0.01,
-    margin: float = 1.2,
-    drift_step: float = 0.05,
-    sensor_noise: Mapping[str, float] | None = None,
-    profiles: Mapping[str, float] = PROFILES,
-    rtol: float = 1e-6,
-    atol: float = 1e-6,
-    method: str = "dopri5",
-) -> Calibration:
-    """Calibrate thresholds and deviation bands on nominal Monte Carlo scenarios.
-
-    The nominal scenarios are those of :func:`~prognosis.campaign.build_campaign` with an
-    empty catalogue (same tolerance draw rule, seed streams and noise), ``n_nominal`` per
-    operating point.  Thresholds and bands are pooled per *profile* over its operating
-    points (load factors), so a held-out campaign on other loads of the same profiles can
-    reuse them; the references of the given operating points are stored.
-
-    Parameters
-    ----------
-    model : str or path-like
-        The model file.
-    operating_points : sequence of OperatingPoint
-        Operating points; every profile must be in ``profiles``.
-    n_nominal : int
-        Nominal scenarios per operating point.
-    seed : int
-        Seed of the calibration campaign (use another than the training campaign's).
-    duration : float
-        Window length, s.
-    n_points : int
-        Samples per window.
-    settle : float
-        Seconds after the window start before samples count.
-    persistence : int
-        Consecutive samples above threshold that raise an alarm.
-    false_alarm : float
-        Target per-scenario false-alarm probability per residual, in (0, 1).
-    margin : float
-        Factor >= 1 on the quantile and on the band half-width.
-    drift_step : float
-        Step of the parameter-drift staircase, s.
-    sensor_noise : mapping of str to float, optional
-        Noise per sensor; default :func:`default_sensor_noise`.
-    profiles : mapping of str to float
-        Window start per profile (default :data:`PROFILES`).
-    rtol, atol : float
-        Solver tolerances (the evaluator uses the same).
-    method : str
-        Batch method (``"dopri5"`` is fastest on the traction windows).
-
-    Returns
-    -------
-    Calibration
-        Frozen, JSON-able.
-
-    Raises
-    ------
-    CampaignError
-        On an unknown profile, a bad option, a missing model file or a failed reference
-        run.
-
-    Examples
-    --------
-    >>> from bg_core.io import MODEL_DIR
-    >>> cal = calibrate(MODEL_DIR / "dc_motor.toml", n_nominal=8, duration=0.2,
-    ...                 n_points=201, settle=0.02)
-    >>> cal.residuals, sorted(cal.thresholds["nominal"]) == sorted(cal.residuals)
-    (('ARR_j_a', 'ARR_j_m'), True)
-    """
-    if not 0.0 < false_alarm < 1.0:
-        raise CampaignError(f"calibrate: false_alarm must be in (0, 1), found {false_alarm!r}")
-    if not margin >= 1.0:
-        raise CampaignError(f"calibrate: margin must be >= 1, found {margin!r}")
-    if not isinstance(persistence, int) or persistence < 1:
-        raise CampaignError(f"calibrate: persistence must be an integer >= 1, found "
-                            f"{persistence!r}")
-    if not (duration > 0 and 0 <= settle < duration and drift_step > 0):
-        raise CampaignError(f"calibrate: need duration > 0, 0 <= settle < duration and "
-                            f"drift_step > 0, found {duration!r}, {settle!r}, {drift_step!r}")
-    from bg_core.residuals import fixed_thresholds
-
-    setup = _setup(model)
-    for op in operating_points:
-        _profile_start(op.profile, profiles)
-    st = _Settings(float(duration), int(n_points), float(settle), float(drift_step),
-                   _load_param(setup, LOAD_PARAMETER), float(rtol), float(atol), method, 1,
-                   1_000_000)
-    if int(n_points) - _settle_index(_window(st, 0.0), settle) < max(persistence, 7):
-        raise CampaignError(f"calibrate: too few samples after the settle time "
-                            f"({n_points} points over {duration} s, settle {settle} s)")
-    noise = dict(sensor_noise) if sensor_noise is not None else default_sensor_noise(
-        model, profiles=sorted({op.profile for op in operating_points}), duration=duration,
-        n_points=n_points)
-    # The nominal scenarios of a campaign (same draw rule and seed streams); a catalogue
-    # must hold a fault, so a placeholder one is given and its scenarios are dropped.
-    placeholder = FaultCatalogue((FaultMode("_calibration", "_none", "multiplicative",
-                                            (0.0, 1.0), 0.0,
-                                            parameter=next(iter(setup.bg.parameters))),))
-    campaign = build_campaign(setup.bg.parameters, setup.sensors, placeholder,
-                              n_monte_carlo=n_nominal, severities_per_fault=1, seed=seed,
-                              operating_points=operating_points, sensor_noise=noise)
-    nominal = [s for s in campaign.scenarios if not s.faults]
-    levels: dict[str, list[np.ndarray]] = {}
-    devs: dict[str, list[np.ndarray]] = {}
-    references: dict[str, Reference] = {}
-    for (prof, lf), idx in _groups(nominal).items():
-        t_start = _profile_start(prof, profiles)
-        ref = _reference(setup, st, prof, t_start, lf, {})
-        references[_key(prof, lf)] = ref
-        g = _simulate_group(setup, st, [nominal[k] for k in idx], t_start, ref, lf)
-        if not g.ok.all():
-            k = int(np.flatnonzero(~g.ok)[0])
-            raise CampaignError(f"calibrate: nominal scenario at {prof!r}, load {lf:g} failed "
-                                f"({g.messages[k]}); loosen the tolerances or shorten the "
-                                f"window")
-        lev = _persistent(np.abs(g.residuals), persistence).max(axis=-1)  # (n_arr, n)
-        levels.setdefault(prof, []).append(lev.T)
-        scale = np.array([ref.scale[o] for o in setup.outputs])
-        mean = np.array([ref.mean[o] for o in setup.outputs])
-        devs.setdefault(prof, []).append((g.outputs_mean - mean) / scale)
-    thresholds: dict[str, dict[str, float]] = {}
-    bands: dict[str, dict[str, tuple[float, float]]] = {}
-    for prof in levels:
-        lev = np.concatenate(levels[prof], axis=0)
-        th = fixed_thresholds(lev, false_alarm_rate=false_alarm, names=setup.ev.names)
-        thresholds[prof] = {n: max(float(v) * margin, _THRESHOLD_FLOOR)
-                            for n, v in th.to_dict().items()}
-        d = np.concatenate(devs[prof], axis=0)
-        b: dict[str, tuple[float, float]] = {}
-        for i, o in enumerate(setup.outputs):
-            lo, hi = np.quantile(d[:, i], [false_alarm / 2, 1 - false_alarm / 2])
-            w = (margin - 1.0) * (hi - lo) / 2 + 1e-12
-            b[o] = (float(lo - w), float(hi + w))
-        bands[prof] = b
-    used = {op.profile for op in operating_points}
-    return Calibration(
-        model=setup.name, model_sha256=setup.sha256, residuals=tuple(setup.ev.names),
-        sensors=setup.sensors, outputs=setup.outputs,
-        profiles={p: float(v) for p, v in profiles.items() if p in used},
-        duration=float(duration), n_points=int(n_points), settle=float(settle),
-        persistence=int(persistence), false_alarm=float(false_alarm), margin=float(margin),
-        drift_step=float(drift_step), load_parameter=st.load_parameter,
-        thresholds=thresholds, bands=bands, references=references, n_nominal=int(n_nominal),
-        sensor_noise={k: float(v) for k, v in sorted(noise.items())},
-    )
 
 
 # --------------------------------------------------------------------------- evaluator
@@ -849,9 +170,9 @@ class ScenarioEvaluator:
     threads: int = 1
     max_steps: int = 1_000_000
 
-    def _settings(self, setup: _Setup) -> _Settings:
+    def _settings(self, setup: ModelSetup) -> Settings:
         c = self.calibration
-        return _Settings(c.duration, c.n_points, c.settle, c.drift_step, c.load_parameter,
+        return Settings(c.duration, c.n_points, c.settle, c.drift_step, c.load_parameter,
                          float(self.rtol), float(self.atol), self.method, int(self.threads),
                          int(self.max_steps))
 
@@ -877,7 +198,7 @@ class ScenarioEvaluator:
             cols += [f"{v}:dev", f"{v}:state"]
         return cols
 
-    def _check(self, setup: _Setup) -> None:
+    def _check(self, setup: ModelSetup) -> None:
         c = self.calibration
         if setup.sha256 != c.model_sha256:
             raise CampaignError(
@@ -905,7 +226,7 @@ class ScenarioEvaluator:
             On a profile the calibration does not know, a load factor on a model without
             load parameter, or a model file that differs from the calibrated one.
         """
-        setup = _setup(self.model_path)
+        setup = model_setup(self.model_path)
         self._check(setup)
         st = self._settings(setup)
         c = self.calibration
@@ -920,21 +241,21 @@ class ScenarioEvaluator:
         state = np.full((nv, n), None, dtype=object)
         status = [STATUS_OK] * n
         message = [""] * n
-        for (prof, lf), idx in _groups(scenarios).items():
+        for (prof, lf), idx in group_scenarios(scenarios).items():
             if prof not in c.thresholds:
                 raise CampaignError(
                     f"operating point profile {prof!r} is not calibrated; the calibration "
                     f"knows {', '.join(sorted(c.thresholds))}")
             t_start = c.profiles[prof]
-            ref = _reference(setup, st, prof, t_start, lf, c.references)
+            ref = reference_run(setup, st, prof, t_start, lf, c.references)
             group = [scenarios[k] for k in idx]
-            g = _simulate_group(setup, st, group, t_start, ref, lf)
+            g = simulate_group(setup, st, group, t_start, ref, lf)
             thr = np.array([c.thresholds[prof][r] for r in c.residuals])
             a = np.abs(g.residuals) / thr[:, None, None]
             with np.errstate(invalid="ignore"):
                 pk = a.max(axis=-1)
                 rm = np.sqrt(np.mean(g.residuals ** 2, axis=-1)) / thr[:, None]
-                above = _persistent(a, c.persistence) > 1.0
+                above = persistent(a, c.persistence) > 1.0
             fired = above.any(axis=-1)
             first = np.argmax(above, axis=-1) + c.persistence - 1
             t_alarm = g.t_post[first]
@@ -1005,7 +326,7 @@ class ScenarioEvaluator:
         c = self.calibration
         return {
             "evaluator": "prognosis.evaluator.ScenarioEvaluator",
-            "version": _VERSION,
+            "version": FORMAT_VERSION,
             "model": c.model,
             "model_path": str(self.model_path),
             "sensors": list(c.sensors),
@@ -1058,9 +379,7 @@ def with_references(model: str | PathLike[str], calibration: Calibration,
     >>> with_references(path, cal, [OperatingPoint()]) is cal
     True
     """
-    import dataclasses
-
-    setup = _setup(model)
+    setup = model_setup(model)
     ScenarioEvaluator(str(model), calibration)._check(setup)
     st = ScenarioEvaluator(str(model), calibration)._settings(setup)
     refs = dict(calibration.references)
@@ -1069,9 +388,9 @@ def with_references(model: str | PathLike[str], calibration: Calibration,
             raise CampaignError(
                 f"operating point {op.name!r}: profile {op.profile!r} is not calibrated; "
                 f"the calibration knows {', '.join(sorted(calibration.thresholds))}")
-        key = _key(op.profile, op.load_factor)
+        key = reference_key(op.profile, op.load_factor)
         if key not in refs:
-            refs[key] = _reference(setup, st, op.profile, calibration.profiles[op.profile],
+            refs[key] = reference_run(setup, st, op.profile, calibration.profiles[op.profile],
                                    float(op.load_factor), {})
     if len(refs) == len(calibration.references):
         return calibration
@@ -1087,15 +406,16 @@ def default_campaign(
     severities_per_fault: int = 3,
     seed: int = 0,
     operating_points: Sequence[OperatingPoint] | None = None,
-    onset: float | Sequence[float] = 0.1,
+    onset: float | Sequence[float] | None = None,
     double_faults: bool | Sequence[Sequence[str]] = False,
     sensor_noise: Mapping[str, float] | None = None,
     calibration: Calibration | None = None,
-    n_nominal: int = 32,
+    n_nominal: int | None = None,
     calibration_seed: int | None = None,
-    duration: float = 0.5,
-    n_points: int = 501,
+    duration: float | None = None,
+    n_points: int | None = None,
     nominal_share: float | None = None,
+    spec: CampaignSpec | None = None,
 ) -> tuple[Campaign, ScenarioEvaluator]:
     """Build a campaign and its calibrated evaluator for a model and a fault catalogue.
 
@@ -1116,10 +436,9 @@ def default_campaign(
     seed : int
         Campaign seed.
     operating_points : sequence of OperatingPoint, optional
-        Default :data:`TRACTION_OPERATING_POINTS` for a model with the traction profiles'
-        load parameter, else ``(OperatingPoint(),)``.
-    onset : float or sequence of float
-        Fault onset(s), s after the window start.
+        Default: the specification's training operating points.
+    onset : float or sequence of float, optional
+        Fault onset(s), s after the window start (default: the specification's).
     double_faults : bool or sequence of pairs
         As in :func:`~prognosis.campaign.build_campaign`.
     sensor_noise : mapping of str to float, optional
@@ -1127,18 +446,23 @@ def default_campaign(
     calibration : Calibration, optional
         Reuse this calibration (a held-out campaign must); else :func:`calibrate` on the
         operating points with ``calibration_seed``.
-    n_nominal : int
-        Nominal scenarios per operating point of a new calibration.
+    n_nominal : int, optional
+        Nominal scenarios per operating point of a new calibration (default: the
+        specification's, 32 in the generic one).
     calibration_seed : int, optional
-        Default ``seed + 1_000_003``.
-    duration : float
-        Window length of a new calibration, s.
-    n_points : int
-        Samples per window of a new calibration.
+        Default ``seed`` plus the specification's calibration seed offset (1,000,003).
+    duration : float, optional
+        Window length of a new calibration, s (default: the specification's).
+    n_points : int, optional
+        Samples per window of a new calibration (default: the specification's).
     nominal_share : float, optional
         Fraction of the ``scenarios`` that are nominal (fault-free), in [0, 1): the
         network learns its false-alarm rates from them.  Default: one Monte Carlo cell
         per operating point, like every fault cell.
+    spec : CampaignSpec, optional
+        The model's campaign specification (defaults above, profiles, load parameter,
+        noise rule and calibration settings); default
+        :func:`prognosis.campaign_spec.spec_for_model`.
 
     Returns
     -------
@@ -1163,16 +487,17 @@ def default_campaign(
     (6, 'dc_motor')
     """
     cat = faults if isinstance(faults, FaultCatalogue) else load_catalogue(faults)
-    setup = _setup(model)
-    if operating_points is None:
-        operating_points = (TRACTION_OPERATING_POINTS if LOAD_PARAMETER in setup.param_names
-                            and setup.name == "emu_traction" else (OperatingPoint(),))
-    ops = list(operating_points)
+    setup = model_setup(model)
+    spec = spec if spec is not None else spec_for_model(model)
+    ops = list(spec.operating_points if operating_points is None else operating_points)
+    onset = spec.onset if onset is None else onset
     if calibration is None:
         calibration = calibrate(
-            model, operating_points=ops, n_nominal=n_nominal,
-            seed=seed + 1_000_003 if calibration_seed is None else calibration_seed,
-            duration=duration, n_points=n_points, sensor_noise=sensor_noise)
+            model, operating_points=ops,
+            n_nominal=spec.calibration.n_nominal if n_nominal is None else n_nominal,
+            seed=(seed + spec.calibration.seed_offset if calibration_seed is None
+                  else calibration_seed),
+            duration=duration, n_points=n_points, sensor_noise=sensor_noise, spec=spec)
     for op in ops:
         if op.profile not in calibration.thresholds:
             raise CampaignError(

@@ -1,40 +1,40 @@
-"""From a campaign directory to a learned diagnosis system, its accuracy and its report.
+"""The main job (``prognosis run``): campaigns, network, accuracy and report of one model.
 
-The steps of DESIGN.md's pipeline after the campaign, as free functions on files:
-
-- :func:`system_from_campaign`: read a campaign directory, rebuild the model, its ARRs,
-  fault signature matrix and propagation DAG, and learn (or load) the Bayesian network;
-- :func:`report_from_directory`: the same, plus the accuracy on a held-out campaign when
-  one is given, written as a report folder (:func:`prognosis.report.write_report`);
-- :func:`held_out_catalogue`: the catalogue of a held-out campaign, whose severities lie
-  between the trained ones.
-
-The campaign directory records everything needed: the spec (parameters, sensors,
-catalogue, seed) and the evaluator's description (model file, sensors, settings,
-thresholds), so nothing is recomputed from defaults that may have changed.
+:func:`run_main_job` runs a training and a held-out campaign as the model's campaign
+specification (:mod:`prognosis.campaign_spec`, ``data/campaigns/<model>.toml``, found by
+the model file's stem; the generic one for a model without a file) describes them, learns
+the network (:func:`prognosis.diagnosis_system.system_from_campaign`), scores it and
+writes the report folder.  :func:`held_out_catalogue` gives the held-out severities and
+:func:`example_pattern` the summary's example alarm pattern.  The diagnosis-system
+functions are re-exported from :mod:`prognosis.diagnosis_system`.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import networkx as nx
-
-from prognosis.campaign import CampaignResult, _thaw, load_campaign_results
+from prognosis.campaign import CampaignResult
+from prognosis.campaign_spec import CampaignSpec
 from prognosis.catalogue import FaultCatalogue, catalogue_from_dict, catalogue_to_dict
+from prognosis.diagnosis_system import (
+    DEFAULT_HORIZON_HOURS,
+    DiagnosisSystem,
+    failure_rates,
+    model_of_campaign,
+    report_from_directory,
+    system_from_campaign,
+)
 from prognosis.exceptions import CampaignError
 from prognosis.network import PrognosisNetwork
 
 __all__ = [
+    "DEFAULT_MODEL",
     "DEFAULT_HORIZON_HOURS",
-    "NOMINAL_SHARE",
-    "SEVERITY_LEVELS",
-    "DOUBLE_FAULTS",
     "DiagnosisSystem",
     "failure_rates",
     "held_out_catalogue",
@@ -43,92 +43,15 @@ __all__ = [
     "report_from_directory",
     "MainJob",
     "example_pattern",
+    "resolve_spec",
     "run_main_job",
 ]
 
 logger = logging.getLogger(__name__)
 
-#: Severity levels per fault of a training campaign (a held-out campaign runs the
-#: midpoints between them, :func:`held_out_catalogue`).
-SEVERITY_LEVELS: int = 3
-
-#: Share of nominal (fault-free) scenarios in the main job's campaigns: the network learns
-#: its false-alarm rates from them, and the held-out false-alarm rate is measured on them.
-NOMINAL_SHARE: float = 0.15
-
-#: Double faults of the main job on the EMU drive (when the catalogue has these faults):
-#: neighbours on the drive train whose effects meet in the same balances, so that the
-#: network sees some two-fault parent configurations instead of extrapolating them all.
-DOUBLE_FAULTS: tuple[tuple[str, str], ...] = (
-    ("stator_winding", "rotor_bars"),
-    ("bearing_lubrication", "gear_mesh"),
-    ("gear_mesh", "wheel_wear"),
-    ("bearing_lubrication", "wheel_wear"),
-)
-
-#: Prior horizon when neither the caller nor the catalogue gives one: one year of
-#: operation (8,760 h).
-DEFAULT_HORIZON_HOURS: float = 8760.0
-
-
-@dataclass(frozen=True)
-class DiagnosisSystem:
-    """A learned diagnosis system and everything it was built from.
-
-    Parameters
-    ----------
-    bg : bg_core.graph.BondGraph
-        The model.
-    arrs : bg_core.arr.ARRSet
-        Its ARRs for the campaign's sensors.
-    fsm : bg_core.fsm.FaultSignatureMatrix
-        The fault signature matrix of ``arrs``.
-    catalogue : FaultCatalogue
-        The campaign's fault catalogue.
-    dag : networkx.DiGraph
-        The fault-propagation DAG (network structure).
-    network : PrognosisNetwork
-        The learned (or loaded) Bayesian network.
-    results : CampaignResult
-        The training campaign.
-    horizon_hours : float
-        Horizon of the component priors, operating hours.
-    """
-
-    bg: Any
-    arrs: Any
-    fsm: Any
-    catalogue: FaultCatalogue
-    dag: nx.DiGraph
-    network: PrognosisNetwork
-    results: CampaignResult
-    horizon_hours: float
-
-
-def failure_rates(catalogue: FaultCatalogue) -> dict[str, float]:
-    """Failure rate of every component: the sum of its fault modes' rates.
-
-    Parameters
-    ----------
-    catalogue : FaultCatalogue
-        The catalogue.
-
-    Returns
-    -------
-    dict
-        Component to failures per 1e6 operating hours (competing exponential modes add).
-
-    Examples
-    --------
-    >>> from prognosis.catalogue import FaultMode
-    >>> cat = FaultCatalogue((
-    ...     FaultMode("a", "rotor", "multiplicative", (0.1, 0.5), 1.0, parameter="Rr"),
-    ...     FaultMode("b", "rotor", "additive", (0.1, 0.5), 0.5, parameter="Lm")))
-    >>> failure_rates(cat)
-    {'rotor': 1.5}
-    """
-    return {c: float(sum(f.failure_rate for f in catalogue.faults_of(c)))
-            for c in catalogue.components}
+#: The shipped model ``prognosis run`` works on when none is given (the embedded EMU
+#: traction drive).
+DEFAULT_MODEL: str = "emu_traction"
 
 
 def held_out_catalogue(catalogue: FaultCatalogue, levels: int) -> FaultCatalogue:
@@ -179,171 +102,6 @@ def held_out_catalogue(catalogue: FaultCatalogue, levels: int) -> FaultCatalogue
             step = (hi - lo) / (levels - 1)
             fault["severity"] = [round(lo + step / 2, 12), round(hi - step / 2, 12)]
     return catalogue_from_dict(data, source=f"{catalogue.source} (held out)")
-
-
-def model_of_campaign(result: CampaignResult) -> tuple[Any, Any]:
-    """The model and ARRs a campaign was run on, from its evaluator record.
-
-    Parameters
-    ----------
-    result : CampaignResult
-        From :func:`prognosis.campaign.load_campaign_results`.
-
-    Returns
-    -------
-    tuple
-        ``(bg, arrs)``: the BondGraph and its ARRs for the recorded sensors.
-
-    Raises
-    ------
-    CampaignError
-        If the record names no model, or its model file no longer exists.
-    """
-    from bg_core.arr import derive_arrs
-    from bg_core.io import MODEL_DIR, load_model
-
-    record = dict(result.evaluator)
-    model = record.get("model_path") or record.get("model")
-    if not model:
-        raise CampaignError(f"{result.out_dir}/campaign.json: the evaluator record names no "
-                            "model; expected a campaign written by prognosis campaign")
-    path = Path(str(model))
-    if not path.is_file() and (MODEL_DIR / f"{model}.toml").is_file():
-        path = MODEL_DIR / f"{model}.toml"
-    if not path.is_file():
-        raise CampaignError(f"{result.out_dir}/campaign.json: model file '{model}' not found")
-    bg = load_model(path)
-    sensors = record.get("sensors")
-    arrs = derive_arrs(bg, sensors=list(sensors)) if sensors else derive_arrs(bg)
-    return bg, arrs
-
-
-def system_from_campaign(
-    campaign: str | os.PathLike[str] | CampaignResult,
-    *,
-    network: str | os.PathLike[str] | PrognosisNetwork | None = None,
-    horizon_hours: float | None = None,
-    residual_model: str = "hybrid",
-    equivalent_sample_size: float = 5.0,
-    progress: Callable[[str], None] | None = None,
-) -> DiagnosisSystem:
-    """Learn (or load) the diagnosis system of a campaign directory.
-
-    Parameters
-    ----------
-    campaign : path-like or CampaignResult
-        The training campaign.
-    network : path-like or PrognosisNetwork, optional
-        Use this network instead of learning one (a BIF/XMLBIF file or a network).
-    horizon_hours : float, optional
-        Horizon of the component priors; default the catalogue's ``horizon_hours``, else
-        :data:`DEFAULT_HORIZON_HOURS`.
-    residual_model : {"table", "noisy-or", "hybrid"}
-        CPD model of the residual nodes (:func:`prognosis.learning.learn_network`);
-        ``"hybrid"`` (default) keeps the counts where the campaign ran a parent
-        configuration and the noisy-OR extrapolation where it did not.
-    equivalent_sample_size : float
-        Prior strength of the tables.
-    progress : callable, optional
-        Called with a short message before each step.
-
-    Returns
-    -------
-    DiagnosisSystem
-        Model, ARRs, FSM, catalogue, DAG, network and the campaign.
-
-    Raises
-    ------
-    CampaignError
-        If the campaign has no successful scenario or its record is incomplete.
-    """
-    from bg_core.fsm import fault_signature_matrix
-    from prognosis.evaluator import training_table
-    from prognosis.learning import learn_network
-    from prognosis.network import load_network
-    from prognosis.propagation import propagation_dag
-
-    say = progress or (lambda _msg: None)
-    result = campaign if isinstance(campaign, CampaignResult) else load_campaign_results(campaign)
-    if result.n_ok == 0:
-        raise CampaignError(f"{result.out_dir}: the campaign has no successful scenario "
-                            f"({result.n_failed} failed, {len(result.missing)} not run)")
-    say("rebuilding the model, ARRs and fault signature matrix")
-    bg, arrs = model_of_campaign(result)
-    fsm = fault_signature_matrix(arrs)
-    # the stored spec is frozen (tuples, read-only mappings): thaw it to plain data
-    catalogue = catalogue_from_dict(_thaw(result.spec["catalogue"]),
-                                    source=f"{result.out_dir}/campaign.json")
-    dag = propagation_dag(arrs, catalogue, fsm_edges=True)
-    horizon = horizon_hours if horizon_hours is not None else (
-        catalogue.horizon_hours or DEFAULT_HORIZON_HOURS)
-    if isinstance(network, PrognosisNetwork):
-        net = network
-    elif network is not None:
-        net = load_network(Path(network), infer_layers=True)
-    else:
-        say(f"learning the network from {result.n_ok} scenarios")
-        net = learn_network(dag, training_table(result.frame, dag),
-                            failure_rates=failure_rates(catalogue), horizon_hours=horizon,
-                            residual_model=residual_model,  # type: ignore[arg-type]
-                            variable_model="hybrid",
-                            equivalent_sample_size=equivalent_sample_size,
-                            name=f"{bg.name}_prognosis")
-    return DiagnosisSystem(bg, arrs, fsm, catalogue, dag, net, result, float(horizon))
-
-
-def report_from_directory(
-    campaign: str | os.PathLike[str] | CampaignResult,
-    out_dir: str | os.PathLike[str],
-    *,
-    network: str | os.PathLike[str] | PrognosisNetwork | None = None,
-    test: str | os.PathLike[str] | CampaignResult | None = None,
-    examples: list[Mapping[str, int]] | None = None,
-    engine: str = "pyagrum-ss",
-    progress: Callable[[str], None] | None = None,
-    system: DiagnosisSystem | None = None,
-) -> tuple[Path, Any]:
-    """Write the report folder of a campaign (and its accuracy on a held-out campaign).
-
-    Parameters
-    ----------
-    campaign : path-like or CampaignResult
-        The training campaign.
-    out_dir : path-like
-        Report folder.
-    network : path-like or PrognosisNetwork, optional
-        The network to report on (default: learned from ``campaign``).
-    test : path-like or CampaignResult, optional
-        A held-out campaign; adds the accuracy section.
-    examples : list of mapping, optional
-        Alarm patterns to diagnose in the report (default: the most frequent ones).
-    engine : str
-        Inference engine.
-    progress : callable, optional
-        Called with a short message before each step.
-    system : DiagnosisSystem, optional
-        An already built system (skips :func:`system_from_campaign`).
-
-    Returns
-    -------
-    tuple
-        ``(index_path, accuracy)``; ``accuracy`` is None without ``test``.
-    """
-    from prognosis.accuracy import evaluate_accuracy
-    from prognosis.report import write_report
-
-    say = progress or (lambda _msg: None)
-    sysm = system or system_from_campaign(campaign, network=network, progress=progress)
-    accuracy = None
-    if test is not None:
-        held = test if isinstance(test, CampaignResult) else load_campaign_results(test)
-        say(f"scoring the network on {held.n_ok} held-out scenarios")
-        accuracy = evaluate_accuracy(sysm.network, held.frame, fsm=sysm.fsm,
-                                     engine=engine)  # type: ignore[arg-type]
-    index = write_report(out_dir, bg=sysm.bg, arrs=sysm.arrs, fsm=sysm.fsm, dag=sysm.dag,
-                         network=sysm.network, results=sysm.results, accuracy=accuracy,
-                         examples=examples, progress=progress)
-    return index, accuracy
 
 
 @dataclass(frozen=True)
@@ -425,7 +183,8 @@ class MainJob:
 
 
 def example_pattern(network: PrognosisNetwork, results: CampaignResult | Any,
-                    component: str | None = None) -> dict[str, Any]:
+                    component: str | None = None, prefer: Sequence[str] = ()
+                    ) -> dict[str, Any]:
     """The most frequent non-empty alarm pattern of one component's faults.
 
     Parameters
@@ -435,8 +194,12 @@ def example_pattern(network: PrognosisNetwork, results: CampaignResult | Any,
     results : CampaignResult or pandas.DataFrame
         Campaign results.
     component : str, optional
-        Whose single-fault scenarios to look at (default: the first of ``wheel``,
-        ``gearbox``, ``rotor`` present, else any faulty scenario).
+        Whose single-fault scenarios to look at (default: the first component of
+        ``prefer`` that the network has and whose faults raised an alarm, else any faulty
+        scenario).
+    prefer : sequence of str
+        Preferred components (the campaign specification's
+        ``report.example_components``).
 
     Returns
     -------
@@ -456,8 +219,7 @@ def example_pattern(network: PrognosisNetwork, results: CampaignResult | Any,
     if missing:
         raise CampaignError(f"campaign results: no column '{missing[0]}'")
     single = frame[frame["partner_component"].isna()] if "partner_component" in frame else frame
-    choices = [component] if component else [c for c in ("wheel", "gearbox", "rotor")
-                                             if c in network.components]
+    choices = [component] if component else [c for c in prefer if c in network.components]
     for comp in [*choices, None]:
         rows = single[single["component"] == comp] if comp else single[
             single["component"].notna()]
@@ -474,13 +236,50 @@ def example_pattern(network: PrognosisNetwork, results: CampaignResult | Any,
     raise CampaignError("campaign results: no scenario raised an alarm; no example pattern")
 
 
+def resolve_spec(model_path: str | os.PathLike[str],
+                 spec: str | os.PathLike[str] | CampaignSpec | None = None) -> CampaignSpec:
+    """The campaign specification of a run: given, read from a file, or the model's own.
+
+    Parameters
+    ----------
+    model_path : str or path-like
+        The model file (its stem names the shipped specification).
+    spec : path-like or CampaignSpec, optional
+        A specification or its file; default
+        :func:`prognosis.campaign_spec.spec_for_model`.
+
+    Returns
+    -------
+    CampaignSpec
+        The specification (not yet checked against the model).
+
+    Raises
+    ------
+    CampaignError
+        On a malformed specification file.
+
+    Examples
+    --------
+    >>> resolve_spec("elsewhere/my_model.toml").source
+    '<generic>'
+    """
+    from prognosis.campaign_spec import load_campaign_spec, spec_for_model
+
+    if isinstance(spec, CampaignSpec):
+        return spec
+    if spec is not None:
+        return load_campaign_spec(spec)
+    return spec_for_model(model_path)
+
+
 def run_main_job(
     out_dir: str | os.PathLike[str] = "prognosis-report",
     model: str | os.PathLike[str] | None = None,
     faults: str | os.PathLike[str] | None = None,
     *,
-    train_scenarios: int = 12000,
-    test_scenarios: int = 4800,
+    spec: str | os.PathLike[str] | CampaignSpec | None = None,
+    train_scenarios: int | None = None,
+    test_scenarios: int | None = None,
     seed: int = 0,
     workers: int | None = None,
     scheduler: str | None = None,
@@ -489,25 +288,32 @@ def run_main_job(
 ) -> MainJob:
     """The whole job: campaigns, network, accuracy, report (``prognosis run``).
 
-    Runs a training campaign and a held-out campaign (another seed, severities halfway
-    between the trained ones, the held-out operating points, the training thresholds)
-    into ``out_dir/campaigns/``, learns the network (``out_dir/network.bif`` and
-    ``.xmlbif``), scores it on the held-out campaign and writes the report folder; then
-    diagnoses an example alarm pattern.  Campaign directories are reused when they hold
-    the same campaign (a killed run resumes) and replaced when the campaign changed.
+    Runs a training campaign and a held-out campaign (the specification's held-out
+    variant: another seed, by default severities halfway between the trained ones, its
+    operating points, the training thresholds) into ``out_dir/campaigns/``, learns the
+    network (``out_dir/network.bif`` and ``.xmlbif``), scores it on the held-out campaign
+    and writes the report folder; then diagnoses an example alarm pattern.  Campaign
+    directories are reused when they hold the same campaign (a killed run resumes) and
+    replaced when the campaign changed.
 
     Parameters
     ----------
     out_dir : path-like
         Report folder (default ``./prognosis-report``).
     model : path-like, optional
-        Model file (default: the shipped EMU traction drive).
+        Model file (default: the shipped :data:`DEFAULT_MODEL`).
     faults : path-like, optional
-        Fault catalogue (default: ``data/faults/<model name>.toml``).
-    train_scenarios, test_scenarios : int
-        Approximate campaign sizes.
+        Fault catalogue (default: the specification's ``faults``, else
+        ``data/faults/<model file stem>.toml``).
+    spec : path-like or CampaignSpec, optional
+        Campaign specification (default: ``data/campaigns/<model file stem>.toml``, else
+        the generic one; :func:`resolve_spec`).
+    train_scenarios, test_scenarios : int, optional
+        Approximate campaign sizes (default: the specification's ``scenarios`` and its
+        held-out ``scenario_share`` of them, at least 10).
     seed : int
-        Seed of the training campaign (the held-out one uses ``seed + 1``).
+        Seed of the training campaign (the held-out one adds the specification's
+        held-out seed offset).
     workers : int, optional
         Local worker processes (default one per core).
     scheduler : str, optional
@@ -525,20 +331,17 @@ def run_main_job(
     Raises
     ------
     CampaignError, CatalogueError, ModelFileError
-        On a missing catalogue or a bad model.
+        On a missing catalogue, a bad model or a specification that does not fit them.
     """
     import json
     import time
 
+    from bg_core.fileio import atomic_write_text
     from bg_core.io import DATA_DIR, MODEL_DIR, load_model
     from prognosis.campaign import run_campaign, warm_up_workers
+    from prognosis.campaign_spec import check_spec
     from prognosis.catalogue import load_catalogue
-    from prognosis.evaluator import (
-        HELD_OUT_OPERATING_POINTS,
-        TRACTION_OPERATING_POINTS,
-        default_campaign,
-        prime_start_states,
-    )
+    from prognosis.evaluator import default_campaign, prime_start_states
     from prognosis.inference import diagnose, propagation_paths
     from prognosis.network import save_network
 
@@ -546,41 +349,50 @@ def run_main_job(
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     out = Path(out_dir)
-    model_path = Path(model) if model is not None else MODEL_DIR / "emu_traction.toml"
+    model_path = Path(model) if model is not None else MODEL_DIR / f"{DEFAULT_MODEL}.toml"
     bg = load_model(model_path)
-    fault_path = Path(faults) if faults is not None else DATA_DIR / "faults" / f"{bg.name}.toml"
+    spec = resolve_spec(model_path, spec)
+    fault_path = Path(faults) if faults is not None else (
+        spec.faults or DATA_DIR / "faults" / f"{model_path.stem}.toml")
     if not fault_path.is_file():
         raise CampaignError(f"{fault_path}: no fault catalogue for model '{bg.name}'; give "
                             "one with --faults")
     catalogue = load_catalogue(fault_path)
+    check_spec(spec, bg, model_path, catalogue, fault_path)
+    n_train = spec.scenarios if train_scenarios is None else train_scenarios
+    n_test = (max(10, int(spec.held_out.scenario_share * n_train)) if test_scenarios is None
+              else test_scenarios)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise CampaignError(f"{out}: cannot create the report folder ({err.strerror})") from None
-    levels = SEVERITY_LEVELS
-    traction = bg.name == "emu_traction"
+    levels = spec.severity_levels
     if scheduler is None and workers != 0:
         # the forkserver sets the model up on the other core while this one calibrates
         warm_up_workers([str(model_path.resolve())])
-    if traction:
+    if spec.needs_start_states:
         say("start states of the operating points (reference start-ups from standstill)")
-        prime_start_states(model_path, [*TRACTION_OPERATING_POINTS,
-                                        *HELD_OUT_OPERATING_POINTS])
+        prime_start_states(model_path, [*spec.operating_points,
+                                        *spec.held_out.operating_points], spec=spec)
     say(f"model {bg.name!r}: preparing the training campaign (ARRs, compiled kernel, "
         "thresholds from nominal runs)")
-    names = {f.name for f in catalogue.faults}
-    doubles = [pair for pair in DOUBLE_FAULTS if set(pair) <= names]
-    train_c, train_ev = default_campaign(model_path, catalogue, scenarios=train_scenarios,
+    doubles = list(spec.double_faults)
+    train_c, train_ev = default_campaign(model_path, catalogue, scenarios=n_train,
                                          seed=seed, severities_per_fault=levels,
-                                         nominal_share=NOMINAL_SHARE, double_faults=doubles)
+                                         nominal_share=spec.nominal_share,
+                                         double_faults=doubles, spec=spec)
     timings["prepare"] = time.perf_counter() - t0
-    held = held_out_catalogue(catalogue, levels)
-    ops = HELD_OUT_OPERATING_POINTS if traction else None
-    test_c, test_ev = default_campaign(model_path, held, scenarios=test_scenarios,
-                                       seed=seed + 1, severities_per_fault=levels - 1,
-                                       operating_points=ops, nominal_share=NOMINAL_SHARE,
+    if spec.held_out.severities == "midpoints":
+        held, held_levels = held_out_catalogue(catalogue, levels), max(1, levels - 1)
+    else:
+        held, held_levels = catalogue, levels
+    test_c, test_ev = default_campaign(model_path, held, scenarios=n_test,
+                                       seed=seed + spec.held_out.seed_offset,
+                                       severities_per_fault=held_levels,
+                                       operating_points=spec.held_out.operating_points,
+                                       nominal_share=spec.nominal_share,
                                        double_faults=doubles,
-                                       calibration=train_ev.calibration)
+                                       calibration=train_ev.calibration, spec=spec)
     runs = {}
     for name, (camp, ev) in {"train": (train_c, train_ev), "test": (test_c, test_ev)}.items():
         t = time.perf_counter()
@@ -599,7 +411,8 @@ def run_main_job(
     save_network(system.network, out / "network.xmlbif")
     timings["learn"] = time.perf_counter() - t
     t = time.perf_counter()
-    example = example_pattern(system.network, runs["test"])
+    example = example_pattern(system.network, runs["test"],
+                              prefer=spec.report.example_components)
     diag = diagnose(system.network, example["evidence"])
     paths = propagation_paths(system.network, example["evidence"], top=5,
                               prefer_variables=True)
@@ -610,7 +423,6 @@ def run_main_job(
     timings["total"] = time.perf_counter() - t0
     job = MainJob(out, index, net_path, system, runs["test"], accuracy, example, diag,
                   paths, timings)
-    tmp = out / ".summary.json.tmp"
-    tmp.write_text(json.dumps(job.summary(), indent=2, default=str) + "\n", encoding="utf-8")
-    tmp.replace(out / "summary.json")
+    atomic_write_text(out / "summary.json", json.dumps(job.summary(), indent=2, default=str)
+                      + "\n")
     return job

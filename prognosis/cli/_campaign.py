@@ -34,12 +34,17 @@ def register(sub: Any) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler address (tcp://host:port) instead of local workers")
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
-    p.add_argument("--nominal-share", type=float, default=0.15, metavar="F",
-                   help="fraction of nominal (fault-free) scenarios (default 0.15): the "
-                        "network learns its false-alarm rates from them")
+    p.add_argument("--nominal-share", type=float, default=None, metavar="F",
+                   help="fraction of nominal (fault-free) scenarios (default: the campaign "
+                        "specification's, 0.15 in the generic one): the network learns its "
+                        "false-alarm rates from them")
+    p.add_argument("--spec", default=None, metavar="FILE.toml",
+                   help="campaign specification (default: data/campaigns/<model>.toml, "
+                        "else the generic one)")
     p.add_argument("--held-out", action="store_true",
-                   help="build the held-out variant: severities between the trained ones "
-                        "and the other operating points")
+                   help="build the held-out variant of the campaign specification "
+                        "(by default severities between the trained ones and the other "
+                        "operating points)")
     p.add_argument("--calibration", metavar="DIR", default=None,
                    help="reuse the thresholds of this (training) campaign directory")
     p.add_argument("--overwrite", action="store_true",
@@ -79,18 +84,14 @@ def _positive(value: int, option: str) -> int:
 
 def _campaign(args: argparse.Namespace) -> int:
     from prognosis.campaign import load_campaign_results, run_campaign
+    from prognosis.campaign_spec import check_spec
     from prognosis.catalogue import load_catalogue
     from prognosis.cli._common import load_model_arg, model_path_arg
-    from prognosis.evaluator import (
-        HELD_OUT_OPERATING_POINTS,
-        TRACTION_OPERATING_POINTS,
-        Calibration,
-        default_campaign,
-    )
-    from prognosis.pipeline import SEVERITY_LEVELS, held_out_catalogue
+    from prognosis.evaluator import Calibration, default_campaign
+    from prognosis.pipeline import held_out_catalogue, resolve_spec
 
     _positive(args.scenarios, "--scenarios")
-    if not 0.0 <= args.nominal_share < 1.0:
+    if args.nominal_share is not None and not 0.0 <= args.nominal_share < 1.0:
         raise DataError(f"--nominal-share {args.nominal_share}: expected a fraction in [0, 1)")
     if args.workers is not None and args.workers < 0:
         raise DataError(f"--workers {args.workers}: expected 0 or more")
@@ -101,8 +102,12 @@ def _campaign(args: argparse.Namespace) -> int:
     if not Path(args.faults).is_file():
         raise DataError(f"--faults {args.faults}: no such file; expected a fault catalogue "
                         "(.toml)")
+    if args.spec is not None and not Path(args.spec).is_file():
+        raise DataError(f"--spec {args.spec}: no such file; expected a campaign "
+                        "specification (.toml)")
     bg = load_model_arg(args.model)
     model_path = model_path_arg(args.model)
+    spec = check_spec(resolve_spec(model_path, args.spec), bg, model_path)
     catalogue = load_catalogue(args.faults)
     calibration = None
     if args.calibration is not None:
@@ -113,11 +118,13 @@ def _campaign(args: argparse.Namespace) -> int:
             raise DataError(f"--calibration {args.calibration}: its campaign.json holds no "
                             "calibration; expected a directory written by prognosis campaign")
         calibration = Calibration.from_dict(record["calibration"])
-    ops = None
-    traction = bg.name == "emu_traction"
+    ops = spec.operating_points
+    levels = spec.severity_levels
     if args.held_out:
-        catalogue = held_out_catalogue(catalogue, SEVERITY_LEVELS)
-        ops = HELD_OUT_OPERATING_POINTS if traction else None
+        if spec.held_out.severities == "midpoints":
+            catalogue = held_out_catalogue(catalogue, levels)
+            levels = max(1, levels - 1)
+        ops = spec.held_out.operating_points
         if calibration is None:
             raise DataError("--held-out: give --calibration DIR (the training campaign), so "
                             "that the held-out scenarios are judged by the trained thresholds")
@@ -131,10 +138,9 @@ def _campaign(args: argparse.Namespace) -> int:
         say(f"model {bg.name!r}: preparing the campaign (ARRs, compiled kernel, thresholds)")
     campaign, evaluator = default_campaign(
         model_path, catalogue, scenarios=args.scenarios, seed=args.seed,
-        severities_per_fault=SEVERITY_LEVELS - 1 if args.held_out else SEVERITY_LEVELS,
-        operating_points=ops if ops is not None else (
-            TRACTION_OPERATING_POINTS if traction else None),
-        calibration=calibration, nominal_share=args.nominal_share)
+        severities_per_fault=levels, operating_points=ops, calibration=calibration,
+        nominal_share=spec.nominal_share if args.nominal_share is None else args.nominal_share,
+        spec=spec)
     if not quiet:
         say(f"{len(campaign.scenarios)} scenarios into {args.out}")
     result = run_campaign(campaign, evaluator, args.out, workers=args.workers,

@@ -26,12 +26,17 @@ def register(sub: Any) -> None:
     p.add_argument("model", nargs="?", default=None,
                    help="model file (default: the shipped EMU traction drive)")
     p.add_argument("--faults", default=None, metavar="FILE.toml",
-                   help="fault catalogue (default: data/faults/<model>.toml)")
+                   help="fault catalogue (default: the campaign specification's, else "
+                        "data/faults/<model>.toml)")
+    p.add_argument("--spec", default=None, metavar="FILE.toml",
+                   help="campaign specification (default: data/campaigns/<model>.toml, "
+                        "else the generic one)")
     p.add_argument("--out", default="prognosis-report", help="report folder "
                    "(default ./prognosis-report)")
     p.add_argument("--scenarios", type=int, default=None, metavar="N",
-                   help="training campaign size (default 12000; the held-out campaign is "
-                        "about 40 %% of it)")
+                   help="training campaign size (default: the campaign specification's, "
+                        "12000 in the generic one; the held-out campaign is its held-out "
+                        "share of it, 40 %% in the generic one)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -56,14 +61,16 @@ def _run(args: argparse.Namespace) -> int:
         raise DataError(f"--seed {args.seed}: expected an integer >= 0")
     if args.faults is not None and not Path(args.faults).is_file():
         raise DataError(f"--faults {args.faults}: no such file; expected a fault catalogue")
+    if args.spec is not None and not Path(args.spec).is_file():
+        raise DataError(f"--spec {args.spec}: no such file; expected a campaign "
+                        "specification (.toml)")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise DataError(f"--out {out}: exists and is not a folder")
     model = model_path_arg(args.model) if args.model is not None else None
-    n_train = args.scenarios or 12000
     table = args.format == "table"
-    job = run_main_job(out, model, args.faults, train_scenarios=n_train,
-                       test_scenarios=max(10, int(0.4 * n_train)), seed=args.seed,
+    job = run_main_job(out, model, args.faults, spec=args.spec,
+                       train_scenarios=args.scenarios, seed=args.seed,
                        workers=args.workers, scheduler=args.scheduler,
                        progress=(lambda m: say(f"- {m}")) if table else None,
                        progress_bars=table and not args.no_progress)

@@ -32,8 +32,8 @@ from prognosis.campaign import (
     scenarios_frame,
 )
 from prognosis.catalogue import FaultCatalogue, FaultMode, load_catalogue
+from prognosis.campaign_spec import spec_for_model
 from prognosis.evaluator import (
-    PROFILES,
     Calibration,
     ScenarioEvaluator,
     calibrate,
@@ -44,6 +44,8 @@ from prognosis.exceptions import CampaignError
 
 DC = str(MODEL_DIR / "dc_motor.toml")
 EMU = str(MODEL_DIR / "emu_traction.toml")
+#: The traction drive's profiles, from its campaign specification.
+PROFILES = spec_for_model(EMU).profiles
 CATALOGUE = MODEL_DIR.parent / "faults" / "emu_traction.toml"
 FALSE_ALARM = 0.02
 #: Allowed alarm rate on a residual a fault does not mark (or on a nominal scenario):
@@ -288,7 +290,10 @@ def test_primed_start_states_equal_the_one_by_one_reference_runs():
     threads; the states equal those of separate reference runs (same tolerances), and a
     second call finds them cached."""
     from bg_core.batch import simulate_batch
-    from prognosis.evaluator import _REFERENCE_ATOL, _REFERENCE_RTOL, _setup, prime_start_states
+    from prognosis._model_setup import REFERENCE_ATOL as _REFERENCE_ATOL
+    from prognosis._model_setup import REFERENCE_RTOL as _REFERENCE_RTOL
+    from prognosis._model_setup import model_setup as _setup
+    from prognosis.evaluator import prime_start_states
 
     short = {"nominal": 0.0, "early": 1.5, "later": 2.0}
     ops = [OperatingPoint("a", 1.0, "early"), OperatingPoint("b", 1.2, "early"),
