@@ -331,8 +331,8 @@ def prime_start_states(
     n_threads = max(1, min(len(jobs), workers or os.cpu_count() or 1))
     done = 0
     with cf.ThreadPoolExecutor(n_threads) as pool:
-        for t0, loads, r in pool.map(run, jobs):
-            for k, lf in enumerate(loads):
+        for t0, batch_loads, r in pool.map(run, jobs):
+            for k, lf in enumerate(batch_loads):
                 if not r.success[k]:
                     raise CampaignError(f"model {setup.name!r}: the reference run to t = "
                                         f"{t0:g} s at load {lf:g} failed ({r.message[k]})")

@@ -31,8 +31,8 @@ from prognosis.campaign import (
     run_campaign,
     scenarios_frame,
 )
-from prognosis.catalogue import FaultCatalogue, FaultMode, load_catalogue
 from prognosis.campaign_spec import spec_for_model
+from prognosis.catalogue import FaultCatalogue, FaultMode, load_catalogue
 from prognosis.evaluator import (
     Calibration,
     ScenarioEvaluator,
