@@ -7,7 +7,7 @@ for any shipped model with sensors.  One call simulates a whole chunk of
 sensor readings (sensor faults, white noise), evaluates every ARR on all scenarios at
 once (:class:`bg_core.residuals.ResidualEvaluator` on arrays of shape
 ``(n_scenarios, n_samples)``) and summarises each scenario in one row (the columns of
-/tmp/bgp_plan.md, "Campaign results").  :func:`calibrate` sets the thresholds and the
+:meth:`ScenarioEvaluator.columns`).  :func:`calibrate` sets the thresholds and the
 deviation bands from nominal Monte Carlo scenarios; the value it returns,
 :class:`Calibration`, is frozen and JSON-able, is stored in ``campaign.json`` through
 :meth:`ScenarioEvaluator.record`, and must be reused unchanged for a held-out campaign.

@@ -1,5 +1,5 @@
-"""The analyst's and planner's command line end to end on the DC motor (REFERENCES G.1):
-``campaign`` -> ``learn`` -> ``query``/``paths`` -> ``report``, the held-out campaign,
+"""The analyst's and planner's command line end to end on the DC motor (Isermann,
+*Fault-Diagnosis Applications*, Springer 2011, sec. 6.1): ``campaign`` -> ``learn`` -> ``query``/``paths`` -> ``report``, the held-out campaign,
 ``run``, resume, and bad input (exit 2, one line, nothing written)."""
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def test_campaign_stores_every_scenario_with_the_contract_columns(study):
     assert res.evaluator["model"] == "dc_motor" and "calibration" in res.evaluator
     # A big bearing-friction rise is seen by ARR_j_m = Psi*i - J*dw/dt - b*w - TL, which
     # holds b, and not by ARR_j_a = U - Ra*i - La*di/dt - Psi*w, which does not
-    # (REFERENCES G.1 signature); beyond the calibrated 1 % false-alarm rate.
+    # (Isermann 2011, sec. 6.1); beyond the calibrated 1 % false-alarm rate.
     big = res.frame[(res.frame["fault"] == "bearing_friction")
                     & (res.frame["severity"] == 6e-3)]
     assert len(big) and big["ARR_j_m:alarm"].all()
