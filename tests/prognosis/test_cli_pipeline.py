@@ -1,6 +1,7 @@
 """The analyst's and planner's command line end to end on the DC motor (Isermann,
-*Fault-Diagnosis Applications*, Springer 2011, sec. 6.1): ``campaign`` -> ``learn`` -> ``query``/``paths`` -> ``report``, the held-out campaign,
-``run``, resume, and bad input (exit 2, one line, nothing written)."""
+*Fault-Diagnosis Applications*, Springer 2011, sec. 6.1): ``campaign`` -> ``learn`` ->
+``query``/``paths`` -> ``report``, the held-out campaign, ``run``, resume, and bad input
+(exit 2, one line, nothing written)."""
 
 from __future__ import annotations
 

@@ -4,7 +4,8 @@ The FSM cross-check follows the definition of the fault signature matrix ("injec
 f moves exactly the residuals marked 1 in column f"; Samantaray & Ould Bouamama,
 *Model-based Process Supervision*, Springer 2008, ch. 5): each fault at the top of its
 severity range must be detected by a residual its FSM row marks, and must raise the
-residuals it does not mark no more often than the nominal false-alarm rate allows.  Short windows keep the file fast.
+residuals it does not mark no more often than the nominal false-alarm rate allows.  Short
+windows keep the file fast.
 """
 
 from __future__ import annotations
