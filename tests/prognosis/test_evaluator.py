@@ -1,9 +1,11 @@
 """Tests of prognosis.evaluator: calibration, alarms against the FSM, determinism, failures.
 
-The FSM cross-check follows STYLE.md ("injecting fault f moves exactly the residuals marked
-1 in column f"): each fault at the top of its severity range must be detected by a residual
-its FSM row marks, and must raise the residuals it does not mark no more often than the
-nominal false-alarm rate allows.  Short windows keep the file fast.
+The FSM cross-check follows the definition of the fault signature matrix ("injecting fault
+f moves exactly the residuals marked 1 in column f"; Samantaray & Ould Bouamama,
+*Model-based Process Supervision*, Springer 2008, ch. 5): each fault at the top of its
+severity range must be detected by a residual its FSM row marks, and must raise the
+residuals it does not mark no more often than the nominal false-alarm rate allows.  Short
+windows keep the file fast.
 """
 
 from __future__ import annotations
@@ -31,9 +33,9 @@ from prognosis.campaign import (
     run_campaign,
     scenarios_frame,
 )
+from prognosis.campaign_spec import spec_for_model
 from prognosis.catalogue import FaultCatalogue, FaultMode, load_catalogue
 from prognosis.evaluator import (
-    PROFILES,
     Calibration,
     ScenarioEvaluator,
     calibrate,
@@ -44,6 +46,8 @@ from prognosis.exceptions import CampaignError
 
 DC = str(MODEL_DIR / "dc_motor.toml")
 EMU = str(MODEL_DIR / "emu_traction.toml")
+#: The traction drive's profiles, from its campaign specification.
+PROFILES = spec_for_model(EMU).profiles
 CATALOGUE = MODEL_DIR.parent / "faults" / "emu_traction.toml"
 FALSE_ALARM = 0.02
 #: Allowed alarm rate on a residual a fault does not mark (or on a nominal scenario):
@@ -288,7 +292,10 @@ def test_primed_start_states_equal_the_one_by_one_reference_runs():
     threads; the states equal those of separate reference runs (same tolerances), and a
     second call finds them cached."""
     from bg_core.batch import simulate_batch
-    from prognosis.evaluator import _REFERENCE_ATOL, _REFERENCE_RTOL, _setup, prime_start_states
+    from prognosis._model_setup import REFERENCE_ATOL as _REFERENCE_ATOL
+    from prognosis._model_setup import REFERENCE_RTOL as _REFERENCE_RTOL
+    from prognosis._model_setup import model_setup as _setup
+    from prognosis.evaluator import prime_start_states
 
     short = {"nominal": 0.0, "early": 1.5, "later": 2.0}
     ops = [OperatingPoint("a", 1.0, "early"), OperatingPoint("b", 1.2, "early"),
