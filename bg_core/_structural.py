@@ -1,34 +1,77 @@
-"""Structural analysis of a diagnostic bond graph: overdetermined part, redundancy, MSOs.
+"""Structural analysis of a relation model: over-determined part, redundancy, MSO sets.
 
-The relations of a :class:`~bg_core.dbg.DiagnosticBondGraph` as a bipartite graph of
-relations and unknowns: the Dulmage-Mendelsohn overdetermined part (M+), the structural
-redundancy (the number of independent ARRs), and the minimal structurally overdetermined
-sets (MSOs) of Krysander, Aslund and Nyberg (2008) from which the extended residual set
-is built.  Public names are re-exported by :mod:`bg_core.dbg`.
+The relations of a :class:`~bg_core._relations.RelationModel` as a bipartite graph of
+relations and unknowns: the Dulmage-Mendelsohn over-determined part (M+), and the minimal
+structurally over-determined sets (MSOs) of Krysander, Aslund and Nyberg (2008) from which
+the extended residual set is built, all of them or an isolating selection.  The functions
+on a diagnostic bond graph (:func:`~bg_core.dbg.overdetermined_part`,
+:func:`~bg_core.dbg.structural_redundancy`,
+:func:`~bg_core.dbg.minimal_overdetermined_sets`) are in :mod:`bg_core.dbg`.
+
+References
+----------
+.. [1] A. L. Dulmage, N. S. Mendelsohn, "Coverings of bipartite graphs", *Canadian J.
+   Math.* 10 (1958) 517-534.
+.. [2] M. Krysander, J. Aslund, M. Nyberg, "An efficient algorithm for finding minimal
+   overconstrained subsystems for model-based diagnosis", *IEEE Trans. SMC-A* 38(1)
+   (2008) 197-206.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from bg_core._relations import RelationModel
 from bg_core.exceptions import StructuralError
 
-if TYPE_CHECKING:
-    from bg_core.dbg import DiagnosticBondGraph, _Model
-
-__all__ = ["overdetermined_part", "structural_redundancy", "minimal_overdetermined_sets"]
+__all__ = ["incidence", "mplus", "mso_sets", "isolating_mso_sets"]
 
 
-def _incidence(m: _Model, subset: Iterable[int]) -> dict[int, tuple[str, ...]]:
+def incidence(m: RelationModel, subset: Iterable[int]) -> dict[int, tuple[str, ...]]:
+    """The structure of some relations: each relation's unknown variables.
+
+    Parameters
+    ----------
+    m : RelationModel
+        The relation model.
+    subset : iterable of int
+        Positions of the relations.
+
+    Returns
+    -------
+    dict
+        Relation position to its unknowns, in the order of ``subset``.
+    """
     return {ri: m.relations[ri].unknowns for ri in subset}
 
 
-def _mplus(inc: Mapping[int, Sequence[str]]) -> tuple[frozenset[int], frozenset[str]]:
+def mplus(inc: Mapping[int, Sequence[str]]) -> tuple[frozenset[int], frozenset[str]]:
     """Over-determined part (M+) of a structure: relations and their variables.
 
     A maximum matching (scipy's Hopcroft-Karp) followed by the alternating-path search
     from the unmatched relations (Dulmage-Mendelsohn).
+
+    Parameters
+    ----------
+    inc : mapping of int to sequence of str
+        Relation position to its unknowns (see :func:`incidence`).
+
+    Returns
+    -------
+    tuple
+        The relations of M+ and the variables they contain; their difference in size is
+        the structural redundancy.
+
+    References
+    ----------
+    .. [1] Dulmage, Mendelsohn, *Canadian J. Math.* 10 (1958) 517-534.
+
+    Examples
+    --------
+    >>> rel, var = mplus({0: ("x",), 1: ("x",), 2: ("y",)})
+    >>> sorted(rel), sorted(var)
+    ([0, 1], ['x'])
     """
     if not inc:
         return frozenset(), frozenset()
@@ -70,112 +113,8 @@ def _mplus(inc: Mapping[int, Sequence[str]]) -> tuple[frozenset[int], frozenset[
     return frozenset(rows[i] for i in seen_r), frozenset(names[j] for j in seen_c)
 
 
-def overdetermined_part(dbg: DiagnosticBondGraph) -> tuple[str, ...]:
-    """The relations of the structurally over-determined part M+ (mixed causality).
 
-    Parameters
-    ----------
-    dbg : DiagnosticBondGraph
-        The diagnostic bond graph.
-
-    Returns
-    -------
-    tuple of str
-        Relation identifiers, in model order.
-
-    References
-    ----------
-    .. [1] A. L. Dulmage, N. S. Mendelsohn, "Coverings of bipartite graphs", *Canadian J.
-       Math.* 10 (1958) 517-534.
-
-    Examples
-    --------
-    >>> from bg_core.dbg import diagnostic_bond_graph
-    >>> from bg_core.examples import load_example
-    >>> len(overdetermined_part(diagnostic_bond_graph(load_example("dc_motor"))))
-    14
-    """
-    m = dbg._model
-    rel, _ = _mplus(_incidence(m, range(len(m.relations))))
-    return tuple(m.relations[ri].id for ri in sorted(rel))
-
-
-def structural_redundancy(dbg: DiagnosticBondGraph) -> int:
-    """Structural redundancy: relations minus variables of the over-determined part.
-
-    Parameters
-    ----------
-    dbg : DiagnosticBondGraph
-        The diagnostic bond graph.
-
-    Returns
-    -------
-    int
-        The redundancy (the number of independent ARRs when every unknown of the
-        over-determined part can be eliminated).
-
-    Examples
-    --------
-    >>> from bg_core.dbg import diagnostic_bond_graph
-    >>> from bg_core.examples import load_example
-    >>> structural_redundancy(diagnostic_bond_graph(load_example("two_tank")))
-    2
-    """
-    return dbg.structural_redundancy
-
-
-def _redundancy(m: _Model, subset: Iterable[int]) -> int:
-    rel, var = _mplus(_incidence(m, subset))
-    return len(rel) - len(var)
-
-
-def minimal_overdetermined_sets(
-    dbg: DiagnosticBondGraph, *, max_sets: int = 2000
-) -> tuple[tuple[str, ...], ...]:
-    """The minimal structurally over-determined (MSO) relation sets.
-
-    Each MSO set has redundancy one and gives one residual; together they make the
-    *extended* residual set.  The search removes one equivalence class of relations at a
-    time from a proper over-determined set and keeps its over-determined part, visiting
-    each set once (the lumping of Krysander et al. 2008, with memoisation).
-
-    Parameters
-    ----------
-    dbg : DiagnosticBondGraph
-        The diagnostic bond graph.
-    max_sets : int
-        Stop after this many MSO sets (a :class:`~bg_core.exceptions.StructuralError`
-        is raised if the limit is hit, so a truncated set is never mistaken for all).
-
-    Returns
-    -------
-    tuple of tuple of str
-        Each MSO as relation identifiers in model order; the sets sorted by their
-        smallest model index.
-
-    Raises
-    ------
-    StructuralError
-        If there are more than ``max_sets`` MSO sets.
-
-    References
-    ----------
-    .. [1] M. Krysander, J. Aslund, M. Nyberg, *IEEE Trans. SMC-A* 38(1) (2008) 197-206.
-
-    Examples
-    --------
-    >>> from bg_core.dbg import diagnostic_bond_graph
-    >>> from bg_core.examples import load_example
-    >>> len(minimal_overdetermined_sets(diagnostic_bond_graph(load_example("dc_motor"))))
-    4
-    """
-    m = dbg._model
-    found = _msos(m, max_sets)
-    out = [tuple(m.relations[ri].id for ri in sorted(s)) for s in found]
-    return tuple(sorted(out, key=lambda s: sorted(m.index[r] for r in s)))
-
-
-def _mso_containing(m: _Model, pso: frozenset[int], target: int,
+def _mso_containing(m: RelationModel, pso: frozenset[int], target: int,
                     order: Sequence[int] | None = None) -> frozenset[int] | None:
     """One MSO set inside the PSO set ``pso`` that contains relation ``target``.
 
@@ -193,7 +132,7 @@ def _mso_containing(m: _Model, pso: frozenset[int], target: int,
         for ri in seq:
             if ri == target:
                 continue
-            child, _ = _mplus(_incidence(m, s - {ri}))
+            child, _ = mplus(incidence(m, s - {ri}))
             if target in child:
                 s = child
                 break
@@ -201,7 +140,7 @@ def _mso_containing(m: _Model, pso: frozenset[int], target: int,
             return None
 
 
-def _isolating_msos(m: _Model, faults: Mapping[str, Sequence[int]],
+def isolating_mso_sets(m: RelationModel, faults: Mapping[str, Sequence[int]],
                     realizable: Any = None, tries: int = 6) -> list[frozenset[int]]:
     """MSO sets that together reach the structural single-fault isolability.
 
@@ -209,6 +148,27 @@ def _isolating_msos(m: _Model, faults: Mapping[str, Sequence[int]],
     removed, one MSO set without ``j``'s relations and with one of ``i``'s is kept,
     unless an MSO set already kept does that.  With ``realizable`` (a predicate on an
     MSO set), sets it rejects are not kept and other removal orders are tried.
+
+    Parameters
+    ----------
+    m : RelationModel
+        The relation model.
+    faults : mapping of str to sequence of int
+        Fault to the positions of the relations it appears in.
+    realizable : callable, optional
+        Predicate on an MSO set (a frozenset of relation positions).
+    tries : int
+        Removal orders tried per fault pair when ``realizable`` rejects a set.
+
+    Returns
+    -------
+    list of frozenset of int
+        The MSO sets kept, in the order found (deterministic: the random removal orders
+        come from a fixed seed).
+
+    References
+    ----------
+    .. [1] Krysander, Aslund, Nyberg, *IEEE Trans. SMC-A* 38(1) (2008) 197-206.
     """
     import random
 
@@ -223,7 +183,7 @@ def _isolating_msos(m: _Model, faults: Mapping[str, Sequence[int]],
 
     for fj in [None, *faults]:
         base = allrel if fj is None else allrel - fsets[fj]
-        pso, _ = _mplus(_incidence(m, base))
+        pso, _ = mplus(incidence(m, base))
         if not pso:
             continue
         for fi in faults:
@@ -253,8 +213,31 @@ def _isolating_msos(m: _Model, faults: Mapping[str, Sequence[int]],
     return chosen
 
 
-def _msos(m: _Model, max_sets: int) -> list[frozenset[int]]:
-    start, _ = _mplus(_incidence(m, range(len(m.relations))))
+def mso_sets(m: RelationModel, max_sets: int) -> list[frozenset[int]]:
+    """Every minimal structurally over-determined (MSO) set of a relation model.
+
+    Parameters
+    ----------
+    m : RelationModel
+        The relation model.
+    max_sets : int
+        Largest number of MSO sets to enumerate.
+
+    Returns
+    -------
+    list of frozenset of int
+        The MSO sets as relation positions, in the order found.
+
+    Raises
+    ------
+    StructuralError
+        If there are more than ``max_sets`` MSO sets.
+
+    References
+    ----------
+    .. [1] Krysander, Aslund, Nyberg, *IEEE Trans. SMC-A* 38(1) (2008) 197-206.
+    """
+    start, _ = mplus(incidence(m, range(len(m.relations))))
     if not start:
         return []
     found: list[frozenset[int]] = []
@@ -280,7 +263,7 @@ def _msos(m: _Model, max_sets: int) -> list[frozenset[int]]:
         for ri in remaining:
             if ri in done:
                 continue
-            child, _ = _mplus(_incidence(m, s - {ri}))
+            child, _ = mplus(incidence(m, s - {ri}))
             done |= s - child
             if child and child not in seen:
                 stack.append(child)

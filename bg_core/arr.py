@@ -26,24 +26,20 @@ References
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any, overload
+from collections.abc import Mapping, Sequence
 
 import sympy
 
-from bg_core._structural import _isolating_msos, _msos
+from bg_core._arr_types import ARR, ARRSet, arr_latex
+from bg_core._operators import D, Int, initial_symbol
+from bg_core._ranking import Observer, Ranking, rank_relations, residual_support
+from bg_core._relations import RelationModel
+from bg_core._structural import isolating_mso_sets, mso_sets
 from bg_core.dbg import (
-    D,
     DiagnosticBondGraph,
-    Int,
-    Observer,
-    _fault_order,
-    _Model,
-    _rank,
-    _Ranking,
     diagnostic_bond_graph,
-    initial_symbol,
+    fault_order,
+    relation_model,
 )
 from bg_core.elements import Sensor
 from bg_core.exceptions import StructuralError
@@ -59,229 +55,6 @@ __all__ = [
     "arr_latex",
     "linear_operator",
 ]
-
-
-@dataclass(frozen=True, slots=True)
-class ARR:
-    """One analytical redundancy relation, ``expr = 0`` on fault-free data.
-
-    Parameters
-    ----------
-    name : str
-        ``ARR_<owner>`` for the base set (the junction or element of the residual sink),
-        ``MSO<k>_<owner>`` for the extended set.
-    expr : sympy.Expr
-        The relation in known signals, with :class:`D` and :class:`Int` operators.
-    source : str
-        The junction, element or sensor whose relation is the residual sink.
-    relation : str
-        Identifier of that relation (``j_a:balance``).
-    sensors, inputs, parameters : tuple of str
-        Measured signals, known inputs and parameters in ``expr``.
-    faults : tuple of str
-        Signature (REFERENCES B.5): the fault candidates (parameters, known inputs,
-        sensors) that appear in the ARR after elimination, including in the dynamics of
-        the observers it uses.
-    support : tuple of str
-        The relations used (the residual sink and every relation on its causal paths).
-    elements : tuple of str
-        Junctions, elements and sensors those relations belong to.
-    initial : tuple of str
-        Initial values of integrated storage states that ``expr`` needs.
-    causality : str
-        ``algebraic``, ``derivative``, ``integral`` or ``mixed`` (both operators).
-    unknowns : tuple of str
-        For an incomplete relation, the variables that could not be eliminated.
-    observers : tuple of str
-        Names of the observers (numerically integrated storage states, see
-        :class:`~bg_core.dbg.Observer`) whose states ``expr`` uses.
-    derivative_order : int
-        Highest order of time derivative of measured signals the ARR needs (nested
-        ``D``).  Each order amplifies measurement noise: ARRs of order 3 or more are
-        rarely usable on sampled data.
-    structural_faults : tuple of str
-        Structural signature: the fault candidates of every relation used to derive the
-        ARR (what structural analysis, such as the Fault Diagnosis Toolbox's, sees).  It
-        contains ``faults``; it is larger where a parameter cancels out, as the
-        inductances do from an induction motor's torque written in stator flux and
-        current.
-    """
-
-    name: str
-    expr: sympy.Expr
-    source: str
-    relation: str
-    sensors: tuple[str, ...]
-    inputs: tuple[str, ...]
-    parameters: tuple[str, ...]
-    faults: tuple[str, ...]
-    support: tuple[str, ...]
-    elements: tuple[str, ...]
-    initial: tuple[str, ...]
-    causality: str
-    unknowns: tuple[str, ...] = ()
-    observers: tuple[str, ...] = ()
-    derivative_order: int = 0
-    structural_faults: tuple[str, ...] = ()
-
-    def text(self) -> str:
-        """The relation as text, ``<expr>``; the ARR is ``text = 0``.
-
-        Returns
-        -------
-        str
-            ``str(expr)`` with ``D(x)`` for dx/dt and ``Int(x)`` for the integral.
-        """
-        return str(self.expr)
-
-    def latex(self) -> str:
-        """The relation in LaTeX, ``<expr> = 0``.
-
-        Returns
-        -------
-        str
-            LaTeX source.
-        """
-        return arr_latex(self)
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-able description.
-
-        Returns
-        -------
-        dict
-            ``name``, ``expression``, ``sensors``, ``parameters`` and the other fields.
-        """
-        return {
-            "name": self.name, "expression": self.text(), "sensors": list(self.sensors),
-            "parameters": list(self.parameters), "inputs": list(self.inputs),
-            "source": self.source, "relation": self.relation, "faults": list(self.faults),
-            "structural_faults": list(self.structural_faults),
-            "causality": self.causality, "initial": list(self.initial),
-            "latex": self.latex(), "unknowns": list(self.unknowns),
-            "observers": list(self.observers), "derivative_order": self.derivative_order,
-        }
-
-
-@dataclass(frozen=True, eq=False)
-class ARRSet(Sequence[ARR]):
-    """A set of ARRs derived from one diagnostic bond graph (a read-only sequence).
-
-    Parameters
-    ----------
-    model : str
-        Model name.
-    arrs : tuple of ARR
-        The complete ARRs, in model order of their residual sinks.
-    kind : str
-        ``"base"`` or ``"extended"``.
-    causality : str
-        ``"mixed"`` (derivative preferred, integrals and observers where needed) or
-        ``"derivative"`` (no integral).
-    structural_redundancy : int
-        The structural redundancy of the model with these sensors.
-    incomplete : tuple of ARR
-        Candidate relations whose unknowns could not all be eliminated (their
-        ``unknowns`` say which); they are not residuals.
-    unresolved : tuple of str
-        Variables of the model that no propagation computes.
-    skipped : int
-        Extended sets only: MSO sets for which no residual was realised in this
-        causality.
-    dbg : DiagnosticBondGraph
-        The diagnostic bond graph they come from.
-    observers : tuple of Observer
-        The observers the ARRs use, with their rates in known signals and observer
-        states (integrated by :mod:`bg_core.residuals`).
-    """
-
-    model: str
-    arrs: tuple[ARR, ...]
-    kind: str
-    causality: str
-    structural_redundancy: int
-    incomplete: tuple[ARR, ...]
-    unresolved: tuple[str, ...]
-    skipped: int
-    dbg: DiagnosticBondGraph
-    observers: tuple[Observer, ...] = ()
-
-    def __len__(self) -> int:  # noqa: D105
-        return len(self.arrs)
-
-    @overload
-    def __getitem__(self, key: int | str) -> ARR: ...
-
-    @overload
-    def __getitem__(self, key: slice) -> tuple[ARR, ...]: ...
-
-    def __getitem__(self, key: int | str | slice) -> ARR | tuple[ARR, ...]:
-        """An ARR by position or by name.
-
-        Parameters
-        ----------
-        key : int, str or slice
-            Position, slice, or ARR name.
-
-        Returns
-        -------
-        ARR or tuple of ARR
-            The ARR(s).
-        """
-        if isinstance(key, str):
-            for a in self.arrs:
-                if a.name == key:
-                    return a
-            raise KeyError(f"no ARR {key!r} in {self.model!r} (ARRs: "
-                           f"{', '.join(a.name for a in self.arrs) or 'none'})")
-        return self.arrs[key]
-
-    def __iter__(self) -> Iterator[ARR]:  # noqa: D105
-        return iter(self.arrs)
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        """The ARR names, in order."""
-        return tuple(a.name for a in self.arrs)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON document of ``prognosis arr --format json``.
-
-        Returns
-        -------
-        dict
-            ``{"arrs": [...], "structural_redundancy": n, "incomplete": [...], ...}``.
-        """
-        return {
-            "model": self.model, "kind": self.kind, "causality": self.causality,
-            "arrs": [a.to_dict() for a in self.arrs],
-            "structural_redundancy": self.structural_redundancy,
-            "incomplete": [a.to_dict() for a in self.incomplete],
-            "unresolved": list(self.unresolved),
-            "observers": [{"name": o.name, "states": list(o.states),
-                           "rates": [str(r) for r in o.rates]} for o in self.observers],
-        }
-
-    def to_frame(self) -> Any:
-        """The ARRs as a pandas DataFrame, one row per ARR.
-
-        Returns
-        -------
-        pandas.DataFrame
-            Columns ``name``, ``expression``, ``source``, ``sensors``, ``parameters``,
-            ``inputs``, ``faults``, ``causality``.
-        """
-        import pandas as pd
-
-        rows = [{"name": a.name, "expression": a.text(), "source": a.source,
-                 "sensors": ", ".join(a.sensors), "parameters": ", ".join(a.parameters),
-                 "inputs": ", ".join(a.inputs), "faults": ", ".join(a.faults),
-                 "causality": a.causality} for a in (*self.arrs, *self.incomplete)]
-        df = pd.DataFrame(rows, columns=["name", "expression", "source", "sensors",
-                                         "parameters", "inputs", "faults", "causality"])
-        df.attrs["model"] = self.model
-        df.attrs["structural_redundancy"] = self.structural_redundancy
-        return df
 
 
 # ----------------------------------------------------------------------------------
@@ -407,12 +180,13 @@ def _tidy(expr: sympy.Expr, consts: frozenset[sympy.Symbol], expand: bool,
     return expr
 
 
+
 # ----------------------------------------------------------------------------------
 # Derivation
 # ----------------------------------------------------------------------------------
 
 
-def _resolve(m: _Model, ranking: _Ranking, consts: frozenset[sympy.Symbol]
+def _resolve(m: RelationModel, ranking: Ranking, consts: frozenset[sympy.Symbol]
              ) -> tuple[dict[str, sympy.Expr], tuple[Observer, ...]]:
     """Every computed variable in known signals (observer states stay symbols)."""
     resolved: dict[str, sympy.Expr] = {}
@@ -436,32 +210,7 @@ def _resolve(m: _Model, ranking: _Ranking, consts: frozenset[sympy.Symbol]
     return resolved, tuple(observers)
 
 
-def _support(m: _Model, ranking: _Ranking, ri: int) -> tuple[set[int], set[str]]:
-    by_var = {a.variable: a for a in ranking.assignments}
-    loop_of: dict[str, tuple[str, ...]] = {}
-    for lp in ranking.groups:
-        for v in lp:
-            loop_of[v] = lp
-    seen_r = {ri}
-    seen_v: set[str] = set()
-    stack = [u for u in m.relations[ri].unknowns]
-    while stack:
-        v = stack.pop()
-        if v in seen_v or v not in by_var:
-            continue
-        seen_v.add(v)
-        group = loop_of.get(v, (v,))
-        for w in group:
-            a = by_var[w]
-            rj = m.index[a.relation]
-            if rj not in seen_r:
-                seen_r.add(rj)
-                stack.extend(m.relations[rj].unknowns)
-            seen_v.add(w)
-    return seen_r, seen_v
-
-
-def _make_arr(dbg: DiagnosticBondGraph, m: _Model, ranking: _Ranking, ri: int, name: str,
+def _make_arr(dbg: DiagnosticBondGraph, m: RelationModel, ranking: Ranking, ri: int, name: str,
               resolved: Mapping[str, sympy.Expr], consts: frozenset[sympy.Symbol],
               expand: bool, observers: Sequence[Observer] = ()) -> ARR:
     rel = m.relations[ri]
@@ -469,10 +218,10 @@ def _make_arr(dbg: DiagnosticBondGraph, m: _Model, ranking: _Ranking, ri: int, n
     rmap = {m.symbols[st]: r for ob in observers for st, r in zip(ob.states, ob.rates,
                                                                    strict=True)}
     expr = _tidy(_subst(rel.expr, sub, consts, rmap), consts, expand, rmap)
-    support, _ = _support(m, ranking, ri)
+    support, _ = residual_support(m, ranking, ri)
     free = {s.name for s in expr.free_symbols}
     sensor_names = [s.name for s in m.sensors]
-    order = _fault_order(dbg)
+    order = fault_order(dbg)
     faults = {f for rj in support for f in m.relations[rj].faults}
     elements: list[str] = []
     for rj in sorted(support):
@@ -552,7 +301,7 @@ def _observers_used(free: set[str], observers: Sequence[Observer]) -> list[str]:
     return need
 
 
-def _constants(m: _Model) -> frozenset[sympy.Symbol]:
+def _constants(m: RelationModel) -> frozenset[sympy.Symbol]:
     consts = {sympy.Symbol(p) for p in m.param_order}
     consts |= {initial_symbol(v) for v in m.variables if m.var_kind.get(v) == "state"}
     return frozenset(consts)
@@ -615,8 +364,8 @@ def derive_arrs(
     else:
         dbg = diagnostic_bond_graph(model, sensors=sensors, unknown_inputs=unknown_inputs,
                                     causality=causality)
-    m = dbg._model
-    ranking = _rank(m, integral=dbg.causality == "mixed")
+    m = relation_model(dbg)
+    ranking = rank_relations(m, integral=dbg.causality == "mixed")
     consts = _constants(m)
     resolved, observers = _resolve(m, ranking, consts)
     arrs = tuple(_make_arr(dbg, m, ranking, m.index[rid], name, resolved, consts, expand,
@@ -705,21 +454,21 @@ def extended_arrs(
                                   "diagnostic bond graph; pass the bond graph to change them")
     else:
         dbg = diagnostic_bond_graph(model, sensors=sensors, unknown_inputs=unknown_inputs)
-    m = dbg._model
+    m = relation_model(dbg)
     consts = _constants(m)
     if selection == "auto":
         selection = "all" if dbg.structural_redundancy <= 5 else "isolating"
     if selection == "all":
-        found = _msos(m, max_sets)
+        found = mso_sets(m, max_sets)
     else:
-        found = _isolating_msos(m, dbg.fault_relations_index())
+        found = isolating_mso_sets(m, dbg.fault_relations_index())
     sets = sorted(found, key=lambda s: sorted(s))
     out: list[ARR] = []
     all_obs: list[Observer] = []
     skipped = 0
     integral = causality == "mixed"
     for k, s in enumerate(sets, start=1):
-        ranking = _rank(m, subset=s, integral=integral, implicit=not integral)
+        ranking = rank_relations(m, subset=s, integral=integral, implicit=not integral)
         if len(ranking.residuals) != 1 or any(u not in ranking.known
                                               for ri in s for u in m.relations[ri].unknowns):
             skipped += 1
@@ -738,7 +487,7 @@ def extended_arrs(
                   (), dbg.unresolved, skipped, dbg, tuple(all_obs))
 
 
-def _set_arr(dbg: DiagnosticBondGraph, m: _Model, ranking: _Ranking, ri: int, prefix: str,
+def _set_arr(dbg: DiagnosticBondGraph, m: RelationModel, ranking: Ranking, ri: int, prefix: str,
              consts: frozenset[sympy.Symbol], expand: bool) -> tuple[ARR, list[Observer]]:
     resolved, observers = _resolve(m, ranking, consts)
     # observers of different sets are different objects: name them per set
@@ -750,7 +499,7 @@ def _set_arr(dbg: DiagnosticBondGraph, m: _Model, ranking: _Ranking, ri: int, pr
     return arr, [o for o in observers if o.name in arr.observers]
 
 
-def _decoupling_arrs(dbg: DiagnosticBondGraph, m: _Model, have: Sequence[ARR],
+def _decoupling_arrs(dbg: DiagnosticBondGraph, m: RelationModel, have: Sequence[ARR],
                      consts: frozenset[sympy.Symbol], expand: bool
                      ) -> tuple[list[ARR], list[Observer]]:
     faults = dbg.fault_relations_index()
@@ -768,9 +517,9 @@ def _decoupling_arrs(dbg: DiagnosticBondGraph, m: _Model, have: Sequence[ARR],
         if not need:
             continue
         subset = allrel - (set(faults[fj]) if fj is not None else set())
-        ranking = _rank(m, subset=subset, integral=False, implicit=True)
+        ranking = rank_relations(m, subset=subset, integral=False, implicit=True)
         for ri in ranking.residuals:
-            support, _ = _support(m, ranking, ri)
+            support, _ = residual_support(m, ranking, ri)
             fs = {f for rj in support for f in m.relations[rj].faults}
             if not any(fi in fs for fi in need if not separated(fi, fj)):
                 continue
@@ -780,37 +529,3 @@ def _decoupling_arrs(dbg: DiagnosticBondGraph, m: _Model, have: Sequence[ARR],
             obs.extend(o)
             sig.append(set(arr.faults))
     return out, obs
-
-
-def _tex_name(name: str) -> str:
-    prefix, _, local = name.rpartition(".")
-    tail = ""
-    if local.endswith("(0)"):
-        local, tail = local[:-3], "(0)"
-    if "_" in local:
-        head, _, sub = local.partition("_")
-        local = f"{head}_{{{sub.replace('_', ',')}}}"
-    return (f"\\mathrm{{{prefix}}}.{local}" if prefix else local) + tail
-
-
-def arr_latex(arr: ARR) -> str:
-    """An ARR in LaTeX, ``<expr> = 0``.
-
-    Parameters
-    ----------
-    arr : ARR
-        The ARR.
-
-    Returns
-    -------
-    str
-        LaTeX source; ``D(x)`` prints as dx/dt and ``Int(x)`` as an integral from 0 to t.
-
-    Examples
-    --------
-    >>> from bg_core.examples import load_example
-    >>> arr_latex(derive_arrs(load_example("dc_motor"))[1])
-    '- J \\\\frac{d w}{dt} + \\\\Psi i_{a} - TL - b w = 0'
-    """
-    names = {s: sympy.Symbol(_tex_name(s.name)) for s in arr.expr.free_symbols}
-    return f"{sympy.latex(arr.expr.xreplace(names))} = 0"

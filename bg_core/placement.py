@@ -28,8 +28,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from bg_core.arr import _support
-from bg_core.dbg import _build_model, _Model, _rank
+from bg_core._ranking import rank_relations, residual_support
+from bg_core._relations import RelationModel, build_relation_model, select_sensors
+from bg_core._structural import incidence, mplus
 from bg_core.elements import Sensor
 from bg_core.exceptions import ElementError, StructuralError
 from bg_core.graph import BondGraph
@@ -197,7 +198,7 @@ def _component_of(bg: BondGraph, p: str) -> str:
 
 
 class _Scorer:
-    def __init__(self, bg: BondGraph, m: _Model, existing: Sequence[str],
+    def __init__(self, bg: BondGraph, m: RelationModel, existing: Sequence[str],
                  components: Sequence[str], costs: Mapping[str, float],
                  isolability: str = "base") -> None:
         self.isolability = isolability
@@ -219,10 +220,10 @@ class _Scorer:
     def signatures(self, added: Sequence[str]) -> tuple[int, dict[str, frozenset[int]]]:
         sensors = [*self.existing, *added]
         subset = [*self.base_rel, *(self.sensor_rel[s] for s in sensors)]
-        ranking = _rank(self.m, subset=subset)
+        ranking = rank_relations(self.m, subset=subset)
         sig: dict[str, set[int]] = {}
         for k, ri in enumerate(ranking.residuals):
-            support, _ = _support(self.m, ranking, ri)
+            support, _ = residual_support(self.m, ranking, ri)
             for rj in support:
                 for f in self.m.relations[rj].faults:
                     sig.setdefault(f, set()).add(k)
@@ -238,18 +239,16 @@ class _Scorer:
         the model without ``g``'s relations (Frisk et al. 2012), which is what the whole
         extended residual set achieves.
         """
-        from bg_core.dbg import _incidence, _mplus
-
         sensors = [*self.existing, *added]
         subset = set(self.base_rel) | {self.sensor_rel[s] for s in sensors}
         active = set(sensors)
         faults = [f for f in self.fault_rel if f not in self.sensor_rel or f in active]
         rel = {f: set(self.fault_rel[f]) & subset for f in faults}
-        full, var = _mplus(_incidence(self.m, subset))
+        full, var = mplus(incidence(self.m, subset))
         out: dict[str, set[str]] = {f: set() for f in faults}
         det = {f for f in faults if rel[f] & full}
         for g in [None, *faults]:
-            part = full if g is None else _mplus(_incidence(self.m, subset - rel[g]))[0]
+            part = full if g is None else mplus(incidence(self.m, subset - rel[g]))[0]
             for f in det:
                 if f != g and rel[f] & part:
                     out[f].add("" if g is None else g)
@@ -335,10 +334,8 @@ def structural_signatures(bg: BondGraph, *, sensors: Sequence[str | Sensor] | No
     dict
         Fault candidate to the set of ARR positions (model order) it appears in.
     """
-    from bg_core.dbg import _select_sensors
-
-    chosen = _select_sensors(bg, sensors)
-    m = _build_model(bg, chosen, unknown_inputs)
+    chosen = select_sensors(bg, sensors)
+    m = build_relation_model(bg, chosen, unknown_inputs)
     sc = _Scorer(bg, m, [s.name for s in chosen], (), {})
     return sc.signatures(())[1]
 
@@ -426,7 +423,7 @@ def place_sensors(
         c = _component_of(bg, p)
         if c not in all_comps:
             all_comps.append(c)
-    m = _build_model(bg, [*existing, *cands], unknown_inputs)
+    m = build_relation_model(bg, [*existing, *cands], unknown_inputs)
     present = {_component_of(bg, p) for p in m.parameters}
     targets = [c for c in (components if components is not None else all_comps)
                if components is not None or c in present]

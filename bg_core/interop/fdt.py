@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import sympy
 
-from bg_core.dbg import D, DiagnosticBondGraph, _fault_order
+from bg_core.dbg import D, DiagnosticBondGraph, fault_order
 
 __all__ = ["FdtExport", "FdtAnalysis", "to_fdt", "fdt_model", "fdt_analysis",
            "isolability_from_fsm"]
@@ -139,7 +139,7 @@ def to_fdt(dbg: DiagnosticBondGraph, *, faults: Sequence[str] | None = None) -> 
         return names[n]
 
     fault_rel = dbg.fault_relations()
-    order = [f for f in _fault_order(dbg) if f in fault_rel]
+    order = [f for f in fault_order(dbg) if f in fault_rel]
     chosen = order if faults is None else list(faults)
     unknown_faults = [f for f in chosen if f not in fault_rel]
     if unknown_faults:
