@@ -1,10 +1,12 @@
-"""Pictures: bond graphs with half-arrows and causal strokes, and plots of simulated signals.
+"""Drawings of bond graphs: element labels, half-arrows, causal strokes, capsule boxes.
 
 matplotlib is an optional dependency of the core and is imported inside the functions,
 on an Agg canvas and without pyplot, so ``import bg_core`` never imports it and no global
-figure state is touched.
+figure state is touched.  The plots of simulated signals (:func:`plot_signals`) are
+re-exported here from :mod:`bg_core._draw_signals`.
 
-The bond-graph layout is pure Python.  It is a layered (Sugiyama-style) drawing of the
+The bond-graph layout is pure Python (:mod:`bg_core._draw_layout` and
+:mod:`bg_core._draw_rows`, on the types of :mod:`bg_core._draw_geometry`).  It is a layered (Sugiyama-style) drawing of the
 *junction skeleton* (junctions, two-ports and fields) along the power flow:
 
 1. one-port elements (sources, R, C, I) are *satellites* of the element they are bonded to
@@ -46,25 +48,25 @@ from __future__ import annotations
 
 import math
 import os
-import re
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
-from bg_core._draw_layout import (
-    _GROUP_PAD,
-    _LANE,
+from bg_core._draw_canvas import measure, new_figure, save_figure
+from bg_core._draw_geometry import (
+    GROUP_PAD,
+    LANE,
+    Box,
     Point,
-    _ancestors,
-    _Box,
-    _capsule_kind,
-    _clip,
-    _group_of,
-    _Layouter,
-    _local,
+    ancestors,
+    capsule_kind,
+    clip,
+    local,
 )
+from bg_core._draw_geometry import group_of as capsule_of
+from bg_core._draw_layout import Layouter
+from bg_core._draw_signals import plot_signals
 from bg_core.causality import CausalAssignment, assign_causality
 from bg_core.exceptions import BondGraphWarning, CausalityConflictError, DataError
 from bg_core.graph import BondGraph
@@ -154,67 +156,6 @@ class BondGraphDrawing:
 
 
 # =========================================================================================
-# Layout (pure Python; sizes come from a measuring function)
-# =========================================================================================
-
-
-def _new_figure(width: float, height: float) -> Any:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width, height))
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _measure(fig: Any) -> Callable[[str, float, str], tuple[float, float]]:
-    from matplotlib.font_manager import FontProperties
-
-    renderer = fig.canvas.get_renderer()
-    dpi = fig.dpi
-    cache: dict[tuple[str, float, str], tuple[float, float]] = {}
-    ref: dict[tuple[float, str], float] = {}
-
-    def size(text: str, pt: float, weight: str = "normal") -> tuple[float, float]:
-        key = (text, pt, weight)
-        if key not in cache:
-            prop = FontProperties(size=pt, weight=weight)
-            w, h, _ = renderer.get_text_width_height_descent(text, prop, ismath=False)
-            if (pt, weight) not in ref:
-                ref[(pt, weight)] = renderer.get_text_width_height_descent(
-                    "Ag:0", prop, ismath=False)[1]
-            cache[key] = (w / dpi, max(h, ref[(pt, weight)]) / dpi)
-        return cache[key]
-
-    return size
-
-
-def _save(fig: Any, path: str | os.PathLike[str], kinds: Sequence[str]) -> Path:
-    """Save atomically (temporary name, then rename) in the format given by the suffix."""
-    import matplotlib
-
-    out = Path(path)
-    fmt = out.suffix.lower().lstrip(".")
-    if fmt not in kinds:
-        raise DataError(f"figure file {str(out)!r}: expected a "
-                        f"{' or '.join('.' + k for k in kinds)} suffix, found {out.suffix!r}")
-    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-    meta = {"Date": None} if fmt in ("svg", "pdf") else {}
-    try:
-        with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "bg-prognosis"}):
-            fig.savefig(tmp, format=fmt, metadata=meta, dpi=_dpi(fig))
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return out
-
-
-def _dpi(fig: Any) -> float:
-    w, h = fig.get_size_inches()
-    return float(max(72.0, min(150.0, 9000.0 / max(w, h))))
-
-
 def draw_bond_graph(
     bg: BondGraph,
     ca: CausalAssignment | None = None,
@@ -306,18 +247,18 @@ def draw_bond_graph(
     if bond_names is None:
         bond_names = len(bg.bonds) <= 30
 
-    fig = _new_figure(8.0, 6.0)
-    size = _measure(fig)
-    group_of = _group_of if capsules else (lambda _n: None)
+    fig = new_figure(8.0, 6.0)
+    size = measure(fig)
+    group_of = capsule_of if capsules else (lambda _n: None)
     labels: dict[str, str] = {}
     for n, el in bg.elements.items():
-        shown = _local(n) if group_of(n) is not None else n
+        shown = local(n) if group_of(n) is not None else n
         text = element_label(el.kind, shown)
         if junction_names and el.kind in JUNCTION_KINDS:
             text = f"{el.kind.value}:{shown}"
         labels[n] = text
     for sname, sensor in bg.sensors.items():
-        shown = _local(sname) if group_of(sname) is not None else sname
+        shown = local(sname) if group_of(sname) is not None else sname
         labels[f"sensor:{sname}"] = f"{sensor.kind.value}:{shown}"
 
     def box_size(text: str) -> tuple[float, float]:
@@ -325,7 +266,7 @@ def draw_bond_graph(
 
     sizes = {k: (size(v, _SENSOR_FONT, "normal") if k.startswith("sensor:") else box_size(v))
              for k, v in labels.items()}
-    lay = _Layouter(bg, lambda t: sizes[t] if t in sizes else box_size(t),
+    lay = Layouter(bg, lambda t: sizes[t] if t in sizes else box_size(t),
                     wrap=layout == "auto", group_of=group_of).run(
         {k: k for k in labels})
 
@@ -351,7 +292,7 @@ def draw_bond_graph(
     n_w, n_h = size(note, 7.0, "normal")
     head = _MARGIN + t_h + 0.06 + s_h + 0.22
     foot = 0.18 + n_h + _MARGIN
-    width = max(lay.width + 2 * _MARGIN + 2 * _LANE, n_w + 2 * _MARGIN,
+    width = max(lay.width + 2 * _MARGIN + 2 * LANE, n_w + 2 * _MARGIN,
                 size(title, 11.0, "bold")[0] + 2 * _MARGIN, s_w + 2 * _MARGIN, 4.0)
     height = lay.height + head + foot
     x_off = (width - lay.width) / 2
@@ -364,7 +305,7 @@ def draw_bond_graph(
     def pos(p: Point) -> Point:
         return (p[0] + x_off, height - head - p[1])
 
-    boxes = {k: _Box(k, b.w, b.h, *pos((b.x, b.y))) for k, b in lay.boxes.items()}
+    boxes = {k: Box(k, b.w, b.h, *pos((b.x, b.y))) for k, b in lay.boxes.items()}
     fig.text(_MARGIN / width, 1 - _MARGIN / height, title, ha="left", va="top",
              fontsize=11, fontweight="bold")
     fig.text(_MARGIN / width, 1 - (_MARGIN + t_h + 0.06) / height, subtitle, ha="left",
@@ -416,8 +357,8 @@ def draw_bond_graph(
             off = (pair_index[b.name] - (npair - 1) / 2) * 0.09
             raw = [(ax_ + off * nx_, ay_ + off * ny_), (bx_ + off * nx_, by_ + off * ny_)]
         pts = list(raw)
-        pts[0] = _clip(raw[0], raw[1], boxes.get(b.tail.element), radius.get(b.tail.element, 0))
-        pts[-1] = _clip(raw[-1], raw[-2], boxes.get(b.head.element),
+        pts[0] = clip(raw[0], raw[1], boxes.get(b.tail.element), radius.get(b.tail.element, 0))
+        pts[-1] = clip(raw[-1], raw[-2], boxes.get(b.head.element),
                         radius.get(b.head.element, 0))
         paths[b.name] = tuple(pts)
         bond_art[b.name] = ax.add_artist(Line2D([p[0] for p in pts], [p[1] for p in pts],
@@ -447,8 +388,8 @@ def draw_bond_graph(
     signal_art: dict[str, Any] = {}
     for sname, raw in lay.signal_paths.items():
         p0, p1 = pos(raw[0]), pos(raw[1])
-        a = _clip(p0, p1, boxes.get(bg.sensors[sname].at))
-        z = _clip(p1, p0, boxes[f"sensor:{sname}"])
+        a = clip(p0, p1, boxes.get(bg.sensors[sname].at))
+        z = clip(p1, p0, boxes[f"sensor:{sname}"])
         signal_art[sname] = ax.add_artist(Line2D([a[0], z[0]], [a[1], z[1]],
                                                color=_SENSOR_COLOR, linewidth=0.9,
                                                linestyle=(0, (3, 2)), zorder=2))
@@ -466,22 +407,22 @@ def draw_bond_graph(
     # capsule boxes, one per row a capsule occupies; a capsule's box encloses its inner ones
     group_art: dict[str, list[Any]] = {}
     names = sorted({cap for n in bg.elements if (g := group_of(n)) is not None
-                    for cap in _ancestors(g)})
+                    for cap in ancestors(g)})
     # instances of one capsule (drive1, drive2) share a colour
-    kinds = list(dict.fromkeys(_capsule_kind(g) for g in names))
-    colour = {g: _GROUP_COLORS[kinds.index(_capsule_kind(g)) % len(_GROUP_COLORS)]
+    kinds = list(dict.fromkeys(capsule_kind(g) for g in names))
+    colour = {g: _GROUP_COLORS[kinds.index(capsule_kind(g)) % len(_GROUP_COLORS)]
               for g in names}
     title_h = size("Ag", _GROUP_FONT, "bold")[1]
     for members in lay.rows:
         by: dict[str, list[str]] = {}
         for m in members:
             g = group_of(m)
-            for cap in _ancestors(g) if g is not None else []:
+            for cap in ancestors(g) if g is not None else []:
                 by.setdefault(cap, []).append(m)
         for sname, sensor in bg.sensors.items():
             g = group_of(sname)
             if g is not None and sensor.at in members:
-                for cap in _ancestors(g):
+                for cap in ancestors(g):
                     by.setdefault(cap, []).append(f"sensor:{sname}")
         rect: dict[str, tuple[float, float, float, float]] = {}
         for g in sorted(by, key=lambda g: -g.count(".")):  # inner capsules first
@@ -489,10 +430,10 @@ def draw_bond_graph(
             parts = [(boxes[m].x - boxes[m].w / 2, boxes[m].y - boxes[m].h / 2,
                       boxes[m].x + boxes[m].w / 2, boxes[m].y + boxes[m].h / 2) for m in ms]
             parts += [r for h, r in rect.items() if h.startswith(g + ".")]
-            x0 = min(p[0] for p in parts) - _GROUP_PAD
-            y0 = min(p[1] for p in parts) - _GROUP_PAD
-            x1 = max(p[2] for p in parts) + _GROUP_PAD
-            y1 = max(p[3] for p in parts) + _GROUP_PAD + title_h
+            x0 = min(p[0] for p in parts) - GROUP_PAD
+            y0 = min(p[1] for p in parts) - GROUP_PAD
+            x1 = max(p[2] for p in parts) + GROUP_PAD
+            y1 = max(p[3] for p in parts) + GROUP_PAD + title_h
             rect[g] = (x0, y0, x1, y1)
         for g in sorted(rect, key=lambda g: g.count(".")):  # outer boxes underneath
             x0, y0, x1, y1 = rect[g]
@@ -530,7 +471,7 @@ def draw_bond_graph(
         groups={g: tuple(v) for g, v in group_art.items()}, bond_names=name_art,
         positions={k: (b.x, b.y) for k, b in boxes.items()}, paths=paths)
     if path is not None:
-        _save(fig, path, ("png", "svg", "pdf"))
+        save_figure(fig, path, ("png", "svg", "pdf"))
     return fig
 
 
@@ -613,181 +554,3 @@ def _segment_in_rect(p: Point, q: Point, r: tuple[float, float, float, float]) -
 
 def _overlap(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> bool:
     return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
-
-
-# =========================================================================================
-# Signals
-# =========================================================================================
-#: Quantity named by a unit, for axis labels.
-_QUANTITY = {
-    "A": "current", "mA": "current", "kA": "current",
-    "V": "voltage", "kV": "voltage", "mV": "voltage",
-    "rad/s": "angular speed", "rpm": "speed", "1/min": "speed", "m/s": "speed",
-    "km/h": "speed", "N*m": "torque", "kN*m": "torque", "N": "force", "kN": "force",
-    "Pa": "pressure", "kPa": "pressure", "bar": "pressure", "m^3": "volume",
-    "m^3/s": "volume flow", "kg/s": "mass flow", "Wb": "flux linkage", "V*s": "flux linkage",
-    "N*m*s": "angular momentum", "kg*m/s": "momentum", "N*s": "momentum", "W": "power",
-    "kW": "power", "MW": "power", "J": "energy", "kJ": "energy", "K": "temperature",
-    "degC": "temperature", "m": "position", "rad": "angle", "C": "charge", "A*s": "charge",
-    "s": "time", "Hz": "frequency", "ohm": "resistance", "m/s^2": "acceleration",
-}
-_SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
-
-
-_STYLES = ("-", (0, (5, 2)), (0, (1.5, 1.5)), (0, (6, 2, 1.5, 2)))
-
-
-def _pack(cols: list[str], cap: int) -> list[list[str]]:
-    """Split one unit's signals into panels of at most ``cap``, keeping capsules together."""
-    if len(cols) <= cap:
-        return [cols]
-    by: dict[str | None, list[str]] = {}
-    for c in cols:
-        by.setdefault(_group_of(c), []).append(c)
-    panels: list[list[str]] = []
-    cur: list[str] = []
-    for members in by.values():
-        for i in range(0, len(members), cap):
-            part = members[i:i + cap]
-            if cur and len(cur) + len(part) > cap:
-                panels.append(cur)
-                cur = []
-            cur = cur + part
-    if cur:
-        panels.append(cur)
-    return panels
-
-
-def _pretty_unit(unit: str) -> str:
-    u = unit.replace("degC", "°C").replace("ohm", "Ω")
-    u = re.sub(r"\^(-?\d+)", lambda m: m.group(1).translate(_SUPERSCRIPT), u)
-    return u.replace("*", "·")
-
-
-def _axis_label(unit: str) -> str:
-    if not unit:
-        return "value"
-    return f"{_QUANTITY.get(unit.replace(' ', ''), 'signal')} [{_pretty_unit(unit)}]"
-
-
-def plot_signals(
-    result: Any,
-    path: str | os.PathLike[str] | None = None,
-    *,
-    columns: Sequence[str] | None = None,
-    title: str | None = None,
-    max_lines: int = 6,
-) -> Any:
-    """Plot simulated signals in stacked panels, one panel per unit, on a shared time axis.
-
-    Signals of the same unit share a panel (the three phase currents, the speeds in
-    rad/s); each panel is labelled with its quantity and unit (``current [A]``), has a
-    legend and a grid.  A panel holds at most ``max_lines`` signals; more of one unit are
-    spread over several panels.
-
-    Parameters
-    ----------
-    result : SimulationResult or pandas.DataFrame
-        A simulation result, or a frame with a ``t`` column and units in
-        ``attrs["units"]`` (as from ``SimulationResult.to_frame()``).
-    path : str or path-like, optional
-        File to write, ``.png``, ``.svg`` or ``.pdf``.
-    columns : sequence of str, optional
-        Signals to plot, in order.  By default the outputs (sensors) of a result, or its
-        states if it has no outputs; every column but ``t`` of a frame.
-    title : str, optional
-        Figure title; the model name by default.
-    max_lines : int
-        Most signals in one panel.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        The figure (Agg canvas, not registered with pyplot).
-
-    Raises
-    ------
-    DataError
-        If a column is unknown, there is nothing to plot, the frame has no ``t`` column,
-        or ``path`` has another suffix.
-
-    Examples
-    --------
-    >>> from bg_core.causality import assign_causality
-    >>> from bg_core.equations import derive_state_equations
-    >>> from bg_core.examples import load_example
-    >>> from bg_core.simulate import simulate
-    >>> bg = load_example("dc_motor")
-    >>> res = simulate(derive_state_equations(bg, assign_causality(bg)), 1.0)
-    >>> fig = plot_signals(res)
-    >>> [ax.get_ylabel() for ax in fig.axes]
-    ['current [A]', 'angular speed [rad/s]']
-    """
-    if max_lines < 1:
-        raise DataError(f"max_lines {max_lines}: expected at least 1")
-    if hasattr(result, "to_frame") and hasattr(result, "states"):
-        df = result.to_frame()
-        default = list(result.outputs) or list(result.states)
-        name = result.name
-        status, message = int(result.status), str(result.message)
-    else:
-        df = result
-        if "t" not in getattr(df, "columns", ()):
-            raise DataError(f"signals: expected a SimulationResult or a DataFrame with a 't' "
-                            f"column, found {type(result).__name__}")
-        default = [c for c in df.columns if c != "t"]
-        name = str(df.attrs.get("model", ""))
-        status, message = int(df.attrs.get("status", 0)), str(df.attrs.get("message", ""))
-    cols = list(columns) if columns is not None else default
-    unknown = [c for c in cols if c not in df.columns or c == "t"]
-    if unknown:
-        have = ", ".join(c for c in df.columns if c != "t")
-        raise DataError(f"signals of {name or 'the result'!r}: no signal {unknown[0]!r} "
-                        f"(have: {have or 'none'})")
-    if not cols:
-        raise DataError(f"signals of {name or 'the result'!r}: nothing to plot "
-                        "(no outputs and no states)")
-    units: Mapping[str, str] = df.attrs.get("units", {}) or {}
-    groups: dict[str, list[str]] = {}
-    for c in cols:
-        groups.setdefault(str(units.get(c) or ""), []).append(c)
-    panels = [(u, chunk) for u, cs in groups.items() for chunk in _pack(cs, max_lines)]
-
-    import matplotlib
-
-    t = df["t"].to_numpy()
-    with matplotlib.rc_context({"font.size": 9.5, "axes.titlesize": 10,
-                                "axes.labelsize": 9.5, "legend.fontsize": 8.5,
-                                "axes.spines.top": False, "axes.spines.right": False}):
-        fig = _new_figure(7.5, 0.9 + 1.85 * len(panels))
-        fig.set_layout_engine("constrained")
-        axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
-        colours = [f"C{k}" for k in range(10)]  # the tab10 cycle
-        for ax, (unit, cs) in zip(axes, panels, strict=True):
-            prefixes = list(dict.fromkeys(_group_of(c) for c in cs))
-            locals_ = list(dict.fromkeys(_local(c) for c in cs))
-            styled = len(prefixes) > 1 and len(locals_) < len(cs)  # repeated capsules
-            for k, c in enumerate(cs):
-                if styled:
-                    colour = colours[locals_.index(_local(c)) % len(colours)]
-                    style = _STYLES[prefixes.index(_group_of(c)) % len(_STYLES)]
-                else:
-                    colour, style = colours[k % len(colours)], "-"
-                ax.plot(t, df[c].to_numpy(), label=c, linewidth=1.4, color=colour,
-                        linestyle=style)
-            ax.set_ylabel(_axis_label(unit))
-            ax.grid(True, which="major", alpha=0.35, linewidth=0.6)
-            ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False,
-                      handlelength=1.6)
-            ax.margins(x=0)
-        t_unit = str(units.get("t") or "s")
-        axes[-1].set_xlabel(f"time [{_pretty_unit(t_unit)}]")
-        head = title if title is not None else name
-        if status < 0:
-            stop = f" at t = {t[-1]:.4g} s" if len(t) else ""
-            head = f"{head}: solver stopped{stop} ({message})" if head else message
-        if head:
-            fig.suptitle(head, fontweight="bold", x=0.02, ha="left")
-        if path is not None:
-            _save(fig, path, ("png", "svg", "pdf"))
-    return fig
