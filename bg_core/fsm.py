@@ -29,6 +29,7 @@ import numpy as np
 
 from bg_core.arr import ARRSet
 from bg_core.exceptions import StructuralError
+from bg_core.fileio import readonly
 
 __all__ = [
     "FaultSignatureMatrix",
@@ -39,9 +40,7 @@ __all__ = [
 
 
 def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a)
-    a.flags.writeable = False
-    return a
+    return readonly(np.ascontiguousarray(a), copy=False)
 
 
 @dataclass(frozen=True, eq=False)

@@ -34,6 +34,7 @@ import numpy as np
 import sympy
 
 from bg_core.dbg import D, DiagnosticBondGraph, fault_order
+from bg_core.fileio import readonly
 
 __all__ = ["FdtExport", "FdtAnalysis", "to_fdt", "fdt_model", "fdt_analysis",
            "isolability_from_fsm"]
@@ -241,7 +242,7 @@ def fdt_analysis(export: FdtExport, causality: str = "mixed", *, model: Any = No
     seconds = time.perf_counter() - t0
     det = tuple(f for k, f in enumerate(export.faults)
                 if any(int(e) in mplus for e in np.flatnonzero(mdl.F[:, k])))
-    im.flags.writeable = False
+    im = readonly(im, copy=False)
     return FdtAnalysis(causality, export.faults, det, im, int(mdl.Redundancy()), seconds)
 
 
