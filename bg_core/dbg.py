@@ -1,4 +1,4 @@
-"""The diagnostic bond graph: dualised detectors, diagnostic causality, residual sinks.
+"""The diagnostic bond graph: assembly from relations and ranking, signal graph, causal paths.
 
 A bond graph with sensors is turned into a set of *relations* (one per constitutive law,
 junction balance, source and sensor) over unknown bond variables and the energy

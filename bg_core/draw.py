@@ -6,8 +6,9 @@ figure state is touched.  The plots of simulated signals (:func:`plot_signals`) 
 re-exported here from :mod:`bg_core._draw_signals`.
 
 The bond-graph layout is pure Python (:mod:`bg_core._draw_layout` and
-:mod:`bg_core._draw_rows`, on the types of :mod:`bg_core._draw_geometry`).  It is a layered (Sugiyama-style) drawing of the
-*junction skeleton* (junctions, two-ports and fields) along the power flow:
+:mod:`bg_core._draw_rows`, on the types of :mod:`bg_core._draw_geometry`).  It is a
+layered (Sugiyama-style) drawing of the *junction skeleton* (junctions, two-ports and
+fields) along the power flow:
 
 1. one-port elements (sources, R, C, I) are *satellites* of the element they are bonded to
    and are drawn next to it, not laid out on their own;
