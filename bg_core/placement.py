@@ -7,10 +7,10 @@ greedy forward selection beyond) is scored on the structural fault signature mat
 its diagnostic bond graph gives: first the number of target components whose every fault
 is detectable, then the number of isolable target components, then the number of fault
 pairs of different components that some residual tells apart, then the counts of
-detectable and isolable single faults, then the cost.  Only the causal propagation of
-:mod:`bg_core.dbg` runs per set (no symbolic ARR is built), on one relation model shared
-by all sets, so the signatures are the structural ones (``signature="structural"`` of
-:func:`~bg_core.fsm.fault_signature_matrix`).
+detectable and isolable single faults, then the cost.  Only the causal propagation
+(:func:`bg_core._ranking.rank_relations`) runs per set (no symbolic ARR is built), on one
+relation model shared by all sets, so the signatures are the structural ones
+(``signature="structural"`` of :func:`~bg_core.fsm.fault_signature_matrix`).
 
 References
 ----------
