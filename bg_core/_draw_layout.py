@@ -243,9 +243,9 @@ class Layouter(RowRouter):
             if best_c == 0:
                 break
         if self.grouped:  # capsules contiguous in every layer, in one order throughout
-            pos = {n: i - (len(lay) - 1) / 2 for lay in best for i, n in enumerate(lay)}
+            centred = {n: i - (len(lay) - 1) / 2 for lay in best for i, n in enumerate(lay)}
             acc: dict[str, list[float]] = {}
-            for n, p in pos.items():
+            for n, p in centred.items():
                 if not n.startswith("dummy:"):
                     for g in self.gpath(n):
                         acc.setdefault(g, []).append(p)
@@ -253,8 +253,8 @@ class Layouter(RowRouter):
 
             def key(n: str) -> tuple[float, ...]:
                 if n.startswith("dummy:"):
-                    return (pos[n],)
-                return (*(rank[g] for g in self.gpath(n)), pos[n])
+                    return (centred[n],)
+                return (*(rank[g] for g in self.gpath(n)), centred[n])
 
             best = [sorted(lay, key=key) for lay in best]
             self.rank = rank
@@ -532,8 +532,9 @@ class Layouter(RowRouter):
         nx_ = nv + nt + 2 * len(gvars)
         a_ub = coo_matrix((vals, (rows, cols)), shape=(r, nx_)).tocsr()
         cost = np.concatenate([np.zeros(nv), [w for _, w in terms], np.zeros(2 * len(gvars))])
-        bounds: list[tuple[float | None, float | None]] = (
-            [(None, None)] * nv + [(0.0, None)] * nt + [(None, None)] * (2 * len(gvars)))
+        free: list[tuple[float | None, float | None]] = [(None, None)]
+        above: list[tuple[float | None, float | None]] = [(0.0, None)]
+        bounds = free * nv + above * nt + free * (2 * len(gvars))
         bounds[idx[comp.root]] = (0.0, 0.0)
         res = linprog(cost, A_ub=a_ub, b_ub=np.asarray(rhs), bounds=bounds, method="highs")
         if res.status != 0:  # cannot happen for a consistent ordering; stack the layers
