@@ -29,6 +29,8 @@ ROOT = Path(__file__).resolve().parent.parent
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # leaves: they import nothing from bg_core, and any module may use them
     ("leaves", ("bg_core._version", "bg_core.exceptions", "bg_core.fileio")),
+    # where the shipped data live (the installed package or the checkout)
+    ("resources", ("bg_core.resources",)),
     ("types", ("bg_core.types",)),
     ("elements", ("bg_core.elements",)),
     ("graph", ("bg_core.graph",)),
