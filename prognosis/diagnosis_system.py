@@ -123,7 +123,8 @@ def model_of_campaign(result: CampaignResult) -> tuple[Any, Any]:
         If the record names no model, or its model file no longer exists.
     """
     from bg_core.arr import derive_arrs
-    from bg_core.io import MODEL_DIR, load_model
+    from bg_core.io import load_model
+    from bg_core.resources import MODEL_DIR, shipped_models
 
     record = dict(result.evaluator)
     model = record.get("model_path") or record.get("model")
@@ -131,7 +132,7 @@ def model_of_campaign(result: CampaignResult) -> tuple[Any, Any]:
         raise CampaignError(f"{result.out_dir}/campaign.json: the evaluator record names no "
                             "model; expected a campaign written by prognosis campaign")
     path = Path(str(model))
-    if not path.is_file() and (MODEL_DIR / f"{model}.toml").is_file():
+    if not path.is_file() and str(model) in shipped_models():
         path = MODEL_DIR / f"{model}.toml"
     if not path.is_file():
         raise CampaignError(f"{result.out_dir}/campaign.json: model file '{model}' not found")
