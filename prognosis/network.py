@@ -40,18 +40,18 @@ import pyparsing as pp
 
 from prognosis.exceptions import InferenceError, NetworkSpecificationError
 from prognosis.structure import (
-    _LOAD_SUM_TOLERANCE,
-    _NETWORK_NAME,
-    _NODE_NAME,
-    _SUM_TOLERANCE,
-    _WRITABLE_STATE,
     DEFAULT_STATES,
     LAYERS,
+    LOAD_SUM_TOLERANCE,
+    NETWORK_NAME,
+    NODE_NAME,
     NOMINAL_STATES,
+    SUM_TOLERANCE,
+    WRITABLE_STATE,
     TableCPD,
-    _node_order,
-    _one_line,
     check_campaign_data,
+    node_order,
+    one_line,
     validate_structure,
 )
 
@@ -179,7 +179,7 @@ class PrognosisNetwork:
         graph = nx.DiGraph()
         graph.add_nodes_from(model.nodes)
         graph.add_edges_from(model.edges)
-        nodes = tuple(_node_order(graph, layers))
+        nodes = tuple(node_order(graph, layers))
         cpds: dict[str, TableCPD] = {}
         for node in nodes:
             cpd = model.get_cpds(node)
@@ -466,7 +466,7 @@ def build_prognosis_network(
        *Journal of Machine Learning Research* 25(265), 2024.
     """
     structure = validate_structure(structure)
-    if not isinstance(name, str) or not _NETWORK_NAME.fullmatch(name):
+    if not isinstance(name, str) or not NETWORK_NAME.fullmatch(name):
         raise NetworkSpecificationError(
             f"network name {name!r}: expected letters, digits, '_' or '-'"
         )
@@ -534,7 +534,7 @@ def _check_pgmpy_model(model: DiscreteBayesianNetwork, *, source: str) -> None:
     try:
         model.check_model()
     except ValueError as err:
-        raise NetworkSpecificationError(f"{source}: {_one_line(err)}") from err
+        raise NetworkSpecificationError(f"{source}: {one_line(err)}") from err
 
 
 # ---------------------------------------------------------------------------------------
@@ -759,11 +759,11 @@ def save_network(
     path = Path(path)
     fmt = _format_of(path, format)
     for node in net.nodes:
-        if not _NODE_NAME.fullmatch(node):
+        if not NODE_NAME.fullmatch(node):
             raise NetworkSpecificationError(
                 f"network file '{path}': node name {node!r} cannot be written as {fmt.upper()}"
             )
-        pattern, expected = _WRITABLE_STATE[fmt]
+        pattern, expected = WRITABLE_STATE[fmt]
         for state in net.states[node]:
             if not pattern.fullmatch(state):
                 raise NetworkSpecificationError(
@@ -771,7 +771,7 @@ def save_network(
                     f"written as {fmt.upper()}; expected {expected}"
                 )
     model = net._model.copy()
-    model.name = net.name if _NETWORK_NAME.fullmatch(net.name) else "prognosis"
+    model.name = net.name if NETWORK_NAME.fullmatch(net.name) else "prognosis"
     for node in model.nodes:
         attrs = model.nodes[node]
         attrs.clear()
@@ -782,7 +782,7 @@ def save_network(
         writer.write(str(path))
     except OSError as err:
         raise NetworkSpecificationError(
-            f"network file '{path}': cannot write ({_one_line(err)})"
+            f"network file '{path}': cannot write ({one_line(err)})"
         ) from err
     return path
 
@@ -847,7 +847,7 @@ def load_network(
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as err:
         raise NetworkSpecificationError(
-            f"network file '{path}': cannot read ({_one_line(err)})"
+            f"network file '{path}': cannot read ({one_line(err)})"
         ) from err
     model = _read_model(path, text, fmt)
     if model.number_of_nodes() == 0:
@@ -903,7 +903,7 @@ def _read_model(path: Path, text: str, fmt: str) -> DiscreteBayesianNetwork:
         raise
     except Exception as err:  # noqa: BLE001 - third-party parser boundary, see above
         raise NetworkSpecificationError(
-            f"network file '{path}' is not a valid {fmt.upper()} file: {_one_line(err)}"
+            f"network file '{path}' is not a valid {fmt.upper()} file: {one_line(err)}"
         ) from err
 
 
@@ -983,13 +983,13 @@ def _renormalise(model: DiscreteBayesianNetwork, path: Path) -> None:
                 "non-finite probability"
             )
         sums = values.sum(axis=0)
-        if np.any(np.abs(sums - 1.0) > _LOAD_SUM_TOLERANCE):
-            j = int(np.flatnonzero(np.abs(sums - 1.0) > _LOAD_SUM_TOLERANCE)[0])
+        if np.any(np.abs(sums - 1.0) > LOAD_SUM_TOLERANCE):
+            j = int(np.flatnonzero(np.abs(sums - 1.0) > LOAD_SUM_TOLERANCE)[0])
             raise NetworkSpecificationError(
                 f"network file '{path}': variable '{cpd.variable}' column {j} sums to "
                 f"{sums[j]:.6g}; expected 1"
             )
-        if np.any(np.abs(sums - 1.0) > _SUM_TOLERANCE):
+        if np.any(np.abs(sums - 1.0) > SUM_TOLERANCE):
             logger.info("network file '%s': renormalised CPD of '%s'", path, cpd.variable)
             cpd.normalize(inplace=True)
 

@@ -22,6 +22,7 @@ import networkx as nx
 import numpy as np
 import pandas as pd
 
+from bg_core.fileio import readonly
 from prognosis.exceptions import NetworkSpecificationError
 
 __all__ = [
@@ -31,6 +32,13 @@ __all__ = [
     "TableCPD",
     "validate_structure",
     "check_campaign_data",
+    "NODE_NAME",
+    "NETWORK_NAME",
+    "WRITABLE_STATE",
+    "SUM_TOLERANCE",
+    "LOAD_SUM_TOLERANCE",
+    "node_order",
+    "one_line",
 ]
 
 logger = logging.getLogger("prognosis.network")
@@ -55,31 +63,50 @@ NOMINAL_STATES: Mapping[str, str] = MappingProxyType(
     {"component": "ok", "variable": "normal", "residual": "0"}
 )
 
-# Names that survive a BIF and an XMLBIF round trip unchanged (pgmpy's BIF grammar
-# reads words of letters, digits, "-", "_" and "."; XMLBIF outcomes allow letters,
-# digits and "_" only).
-_NODE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*")
+#: Node names that survive a BIF and an XMLBIF round trip unchanged (pgmpy's BIF
+#: grammar reads words of letters, digits, "-", "_" and "."; XMLBIF outcomes allow
+#: letters, digits and "_" only).
+NODE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*")
 _STATE_NAME = re.compile(r"[A-Za-z0-9_]+")
-# What each writer can carry through its reader: BIF splits states on commas and
-# whitespace and ends blocks at braces; XMLBIF rewrites anything but [A-Za-z0-9_].
-_WRITABLE_STATE = {
+#: Per file format, the state names its writer can carry through its reader, and their
+#: description for messages: BIF splits states on commas and whitespace and ends blocks
+#: at braces; XMLBIF rewrites anything but [A-Za-z0-9_].
+WRITABLE_STATE: Mapping[str, tuple[re.Pattern[str], str]] = {
     "bif": (re.compile(r"[^\s,;{}()\[\]|\"]+"), "no whitespace, quotes or ,;{}()[]|"),
     "xmlbif": (_STATE_NAME, "letters, digits or '_'"),
 }
-_NETWORK_NAME = re.compile(r"[A-Za-z0-9_\-]+")
+#: Network names that a BIF and an XMLBIF file can carry.
+NETWORK_NAME = re.compile(r"[A-Za-z0-9_\-]+")
 
-_SUM_TOLERANCE = 1e-9
-_LOAD_SUM_TOLERANCE = 1e-2  # pgmpy's own check_model tolerance, for foreign files
-
-
-
-def _readonly(array: np.ndarray) -> np.ndarray:
-    array = np.array(array, dtype=float, copy=True)
-    array.flags.writeable = False
-    return array
+#: How far a CPD column built by this package may stray from summing to 1.
+SUM_TOLERANCE = 1e-9
+#: The same for a CPD read from a foreign file (pgmpy's own check_model tolerance);
+#: columns within it are renormalised.
+LOAD_SUM_TOLERANCE = 1e-2
 
 
-def _one_line(err: BaseException) -> str:
+def one_line(err: BaseException) -> str:
+    """An exception as one line for an error message that names its source.
+
+    Parameters
+    ----------
+    err : BaseException
+        The exception, typically raised by a third-party reader.
+
+    Returns
+    -------
+    str
+        Its text with runs of whitespace collapsed; a ``KeyError`` reads
+        ``undeclared name 'x'`` (what pgmpy's readers raise for an undeclared name); the
+        exception's type name when it has no text.
+
+    Examples
+    --------
+    >>> one_line(ValueError("bad\n   value"))
+    'bad value'
+    >>> one_line(KeyError("ghost"))
+    "undeclared name 'ghost'"
+    """
     if isinstance(err, KeyError) and err.args:
         return f"undeclared name {err.args[0]!r}"
     text = " ".join(str(err).split())
@@ -161,14 +188,14 @@ class TableCPD:
                 f"CPD of node '{self.node}': values must be finite and non-negative"
             )
         sums = values.sum(axis=0)
-        bad = np.flatnonzero(np.abs(sums - 1.0) > _SUM_TOLERANCE)
+        bad = np.flatnonzero(np.abs(sums - 1.0) > SUM_TOLERANCE)
         if bad.size:
             j = int(bad[0])
             raise NetworkSpecificationError(
                 f"CPD of node '{self.node}': column {j} "
                 f"({self._configuration_text(j)}) sums to {float(sums[j]):.12g}; expected 1"
             )
-        object.__setattr__(self, "values", _readonly(values))
+        object.__setattr__(self, "values", readonly(values, dtype=float))
 
     # -- value semantics ------------------------------------------------------------
     def __eq__(self, other: object) -> bool:
@@ -349,7 +376,7 @@ def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
     if dag.number_of_nodes() == 0:
         raise NetworkSpecificationError("network structure: the graph has no nodes")
     for node in dag.nodes:
-        if not isinstance(node, str) or not _NODE_NAME.fullmatch(node):
+        if not isinstance(node, str) or not NODE_NAME.fullmatch(node):
             raise NetworkSpecificationError(
                 f"node {node!r}: name must be a string of letters, digits, '_', '.' or '-' "
                 "(not starting with '.' or '-')"
@@ -379,7 +406,7 @@ def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
             )
         checked[node] = (layer, states)
     out = nx.DiGraph()
-    for node in _node_order(dag, {n: layer for n, (layer, _) in checked.items()}):
+    for node in node_order(dag, {n: layer for n, (layer, _) in checked.items()}):
         out.add_node(node, layer=checked[node][0], states=checked[node][1])
     for u, v in sorted(dag.edges):
         out.add_edge(u, v)
@@ -405,7 +432,29 @@ def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
 _LAYER_RANK = {"component": 0, "variable": 1, "residual": 2}
 
 
-def _node_order(graph: nx.DiGraph, layers: Mapping[str, str | None]) -> list[str]:
+def node_order(graph: nx.DiGraph, layers: Mapping[str, str | None]) -> list[str]:
+    """The canonical node order of a network: topological, layer by layer.
+
+    Parameters
+    ----------
+    graph : networkx.DiGraph
+        The network's graph (acyclic).
+    layers : Mapping[str, str or None]
+        Layer of each node; ``None`` when the network records no layers.
+
+    Returns
+    -------
+    list of str
+        With every layer known: components by name, variables in lexicographic
+        topological order, residuals by name; otherwise the lexicographic topological
+        order.
+
+    Examples
+    --------
+    >>> g = nx.DiGraph([("b", "R"), ("a", "v"), ("v", "R")])
+    >>> node_order(g, {"a": "component", "b": "component", "v": "variable", "R": "residual"})
+    ['a', 'b', 'v', 'R']
+    """
     topological = list(nx.lexicographical_topological_sort(graph))
     if any(layers.get(n) is None for n in topological):
         return topological
