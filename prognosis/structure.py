@@ -102,7 +102,7 @@ def one_line(err: BaseException) -> str:
 
     Examples
     --------
-    >>> one_line(ValueError("bad\n   value"))
+    >>> one_line(ValueError("bad   value"))
     'bad value'
     >>> one_line(KeyError("ghost"))
     "undeclared name 'ghost'"
