@@ -39,6 +39,8 @@ __all__ = [
     "LOAD_SUM_TOLERANCE",
     "node_order",
     "one_line",
+    "resolve_pseudo_counts",
+    "check_cpds",
 ]
 
 logger = logging.getLogger("prognosis.network")
@@ -583,3 +585,105 @@ def check_campaign_data(
         codes = pd.Index(states).get_indexer(column.to_numpy(dtype=object))
         columns[node] = pd.Categorical.from_codes(codes, categories=list(states))
     return pd.DataFrame(columns)
+
+
+def resolve_pseudo_counts(node: str, shape: tuple[int, int], spec: Any) -> np.ndarray:
+    """The Dirichlet pseudo counts of one node's CPD, from a user's specification.
+
+    Parameters
+    ----------
+    node : str
+        The node (named in messages).
+    shape : (int, int)
+        States of the node by configurations of its sorted parents.
+    spec : float, array_like or Mapping[str, float or array_like]
+        One count for every cell, a full array, or either per node (missing nodes get
+        1.0); ``None`` is refused.
+
+    Returns
+    -------
+    numpy.ndarray
+        Positive finite counts of shape ``shape``.
+
+    Raises
+    ------
+    NetworkSpecificationError
+        If the counts are missing, of the wrong shape, or not positive and finite.
+
+    Examples
+    --------
+    >>> resolve_pseudo_counts("R1", (2, 2), {"R1": 0.5}).tolist()
+    [[0.5, 0.5], [0.5, 0.5]]
+    """
+    value = spec.get(node, 1.0) if isinstance(spec, Mapping) else spec
+    if value is None:
+        raise NetworkSpecificationError(
+            f"node '{node}': the dirichlet prior needs pseudo_counts; expected positive counts"
+        )
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 0:
+        array = np.full(shape, float(array))
+    if array.shape != shape:
+        raise NetworkSpecificationError(
+            f"node '{node}': pseudo_counts have shape {array.shape}; expected {shape} "
+            "(states x configurations of the sorted parents)"
+        )
+    if not np.all(np.isfinite(array)) or np.any(array <= 0):
+        raise NetworkSpecificationError(
+            f"node '{node}': pseudo_counts must be positive and finite; a zero count leaves "
+            "unseen parent configurations undefined"
+        )
+    return array
+
+
+def check_cpds(structure: nx.DiGraph, cpds: Mapping[str, TableCPD]) -> None:
+    """Check that ``cpds`` holds exactly one CPD per node of ``structure``, agreeing with it.
+
+    Parameters
+    ----------
+    structure : networkx.DiGraph
+        A structure already accepted by :func:`validate_structure`.
+    cpds : Mapping[str, TableCPD]
+        The CPDs by node.
+
+    Raises
+    ------
+    NetworkSpecificationError
+        If a CPD is missing, belongs to no node or to another node, is not a
+        :class:`TableCPD`, or disagrees with the structure (states, parents, parent
+        states).
+    """
+    extra = sorted(set(cpds) - set(structure.nodes))
+    if extra:
+        raise NetworkSpecificationError(
+            f"CPD given for node '{extra[0]}', which is not in the structure"
+        )
+    for node in structure.nodes:
+        if node not in cpds:
+            raise NetworkSpecificationError(f"node '{node}' has no CPD; expected one per node")
+        cpd = cpds[node]
+        if not isinstance(cpd, TableCPD):
+            raise NetworkSpecificationError(
+                f"CPD of node '{node}': expected a TableCPD, found {type(cpd).__name__}"
+            )
+        if cpd.node != node:
+            raise NetworkSpecificationError(
+                f"CPD given for node '{node}' is the CPD of node '{cpd.node}'"
+            )
+        states = structure.nodes[node]["states"]
+        if cpd.states != states:
+            raise NetworkSpecificationError(
+                f"CPD of node '{node}': states {cpd.states}; expected {states} (structure)"
+            )
+        expected_parents = set(structure.predecessors(node))
+        if set(cpd.parents) != expected_parents or len(cpd.parents) != len(expected_parents):
+            raise NetworkSpecificationError(
+                f"CPD of node '{node}': parents {cpd.parents}; expected "
+                f"{tuple(sorted(expected_parents))} (structure)"
+            )
+        for parent, pstates in zip(cpd.parents, cpd.parent_states, strict=True):
+            if pstates != structure.nodes[parent]["states"]:
+                raise NetworkSpecificationError(
+                    f"CPD of node '{node}': parent '{parent}' states {pstates}; expected "
+                    f"{structure.nodes[parent]['states']} (structure)"
+                )

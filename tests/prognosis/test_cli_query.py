@@ -157,3 +157,24 @@ def test_bad_input_exits_2_with_one_line(capsys, foreign, tmp_path, argv, needle
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert needle in err
+
+
+def test_query_refuses_a_10_mb_network_file_at_once(capsys, tmp_path):
+    import time
+
+    block = "variable R{i} {{\n  type discrete [ 2 ] {{ 0, 1 }};\n}}\n"
+    lines = ["network big {\n}\n"]
+    size, i = 0, 0
+    while size < 10_000_000:
+        text = block.format(i=i)
+        lines.append(text)
+        size += len(text)
+        i += 1
+    path = tmp_path / "big.bif"
+    path.write_text("".join(lines))
+    start = time.perf_counter()
+    code, _, err = run(capsys, "query", str(path), "-e", "R1=1")
+    assert time.perf_counter() - start < 60
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1
+    assert "big.bif" in err and "limit" in err and "MB" in err

@@ -674,3 +674,40 @@ def test_fit_errors(kwargs, match):
     df = pd.DataFrame({"a": ["ok", "faulty"], "R": ["0", "1"]})
     with pytest.raises(NetworkSpecificationError, match=match):
         fit_tabular_cpds(simple_structure(), df, **kwargs)
+
+
+def test_bif_reader_override_is_needed_for_speed(tmp_path):
+    """Why network.py hands pgmpy's BIFReader our grammar: pgmpy 1.1.2 rebuilds a
+    unicode word of ~130,000 characters on every reader (about 2 s per file, measured
+    1.9 s on the project machine); with the grammar built once a small file reads in
+    milliseconds.  Three reads must take well under one stock read; if pgmpy fixes its
+    grammar, this test still passes and the override can go."""
+    import time
+
+    path = _write(tmp_path / "dog.bif", FOREIGN_BIF)
+    load_network(path)  # the grammar is built once per process
+    start = time.perf_counter()
+    for _ in range(3):
+        load_network(path)
+    assert time.perf_counter() - start < 1.5
+
+
+def test_bif_declaring_a_variable_twice_is_refused_in_one_line(tmp_path):
+    block = FOREIGN_BIF[FOREIGN_BIF.index("variable dog_out"):]
+    block = block[: block.index("}") + 1]
+    path = _write(tmp_path / "twice.bif", FOREIGN_BIF + "\n" + block + "\n")
+    with pytest.raises(NetworkSpecificationError) as info:
+        load_network(path)
+    message = str(info.value)
+    assert message == f"network file '{path}' declares variable 'dog_out' twice"
+
+
+def test_network_file_limits_are_checked_before_parsing(tmp_path):
+    path = _write(tmp_path / "dog.bif", FOREIGN_BIF)
+    with pytest.raises(NetworkSpecificationError, match=r"dog\.bif' is .* MB; the limit is "
+                       r".*MAX_NETWORK_FILE_BYTES"):
+        load_network(path, max_bytes=100)
+    with pytest.raises(NetworkSpecificationError, match=r"declares 4 variables; the limit is 3 "
+                       r"\(max_variables"):
+        load_network(path, max_variables=3)
+    assert load_network(path, max_variables=4).nodes
