@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from prognosis import inference
+from prognosis import engines
 from prognosis.exceptions import InferenceError, NetworkSpecificationError
 from prognosis.inference import Diagnosis, diagnose, diagnose_batch, propagation_paths
 from prognosis.network import TableCPD, build_prognosis_network, load_network, save_network
@@ -173,13 +173,13 @@ def test_cached_engine_is_reused_and_evidence_changes_are_exact(builders, oracle
         {"R02": "0", "V00": "high"},
     ]
     soft_sequence = [{}, {}, {"R03": (0.3, 0.9)}, {"R03": (1.0, 0.2)}, {}]
-    engine = inference._gum_engine(net, engine_name)
+    engine = engines.gum_engine(net, engine_name)
     for hard, soft in itertools.chain(
         zip(sequence, soft_sequence, strict=True),
         zip(sequence[::-1], soft_sequence[::-1], strict=True),
     ):
         d = diagnose(net, hard, soft_evidence=soft, engine=engine_name)
-        assert inference._gum_engine(net, engine_name) is engine
+        assert engines.gum_engine(net, engine_name) is engine
         for c in net.components:
             np.testing.assert_allclose(
                 list(d.marginal(c).values()), brute.posterior(c, hard, soft), rtol=0, atol=TOL
@@ -548,9 +548,9 @@ def test_batch_equals_one_by_one_and_computes_each_pattern_once(builders, monkey
     rows[5] = rows[5] | {"R03": np.nan}  # unobserved
     log = pd.DataFrame(rows)
     calls = []
-    original = inference._marginals
+    original = engines.marginals
     monkeypatch.setattr(
-        inference, "_marginals", lambda *a, **k: calls.append(1) or original(*a, **k)
+        engines, "marginals", lambda *a, **k: calls.append(1) or original(*a, **k)
     )
     out = diagnose_batch(net, log)
     n_patterns = len(
@@ -563,7 +563,7 @@ def test_batch_equals_one_by_one_and_computes_each_pattern_once(builders, monkey
         }
     )
     assert len(calls) == n_patterns
-    monkeypatch.setattr(inference, "_marginals", original)
+    monkeypatch.setattr(engines, "marginals", original)
     assert list(out.columns) == ["time", "train", *net.components]
     assert out.index.equals(log.index)
     for label, row in log.iterrows():
@@ -650,17 +650,17 @@ def test_joint_target_marginals_equal_per_node_posteriors(monkeypatch, oracle, e
     components (JOINT_TARGET_LIMIT); it must equal the per-node posteriors and the
     enumeration, with evidence on residuals and on a component, and still answer
     queries for other targets."""
-    import prognosis.inference as inference
+    import prognosis.engines as engines
 
     net = chain_net(extra=[("stator", "R1")])
     brute = oracle(net)
     cases = [{"R1": "1", "R2": "0"}, {"R1": "1", "R2": "1"}, {"R2": "1", "bearing": "ok"}]
     joint = [diagnose(net, e, engine=engine, explanation="none") for e in cases]
-    assert inference._gum_engine(net, engine).joint == ("bearing", "stator")
-    monkeypatch.setattr(inference, "JOINT_TARGET_LIMIT", 1)
+    assert engines.gum_engine(net, engine).joint == ("bearing", "stator")
+    monkeypatch.setattr(engines, "JOINT_TARGET_LIMIT", 1)
     single = chain_net(extra=[("stator", "R1")])  # a fresh network: a fresh engine
     per_node = [diagnose(single, e, engine=engine, explanation="none") for e in cases]
-    assert inference._gum_engine(single, engine).joint == ()
+    assert engines.gum_engine(single, engine).joint == ()
     for e, a, b in zip(cases, joint, per_node, strict=True):
         np.testing.assert_allclose(a.posterior["probability"], b.posterior["probability"],
                                    rtol=0, atol=1e-12)
