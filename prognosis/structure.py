@@ -330,13 +330,14 @@ class TableCPD:
 # ---------------------------------------------------------------------------------------
 
 
-def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
+def validate_structure(dag: Any) -> nx.DiGraph:
     """Check a layered fault-propagation DAG and fill in default states.
 
     Parameters
     ----------
-    dag : networkx.DiGraph
-        One node per component, variable and residual.  Node attributes: ``layer``
+    dag : networkx.DiGraph or prognosis.dag.PropagationDAG
+        One node per component, variable and residual (a PropagationDAG gives its
+        ``digraph``).  Node attributes: ``layer``
         (``"component"``, ``"variable"`` or ``"residual"``, required) and ``states``
         (sequence of state names; defaults to :data:`DEFAULT_STATES` of the layer).
 
@@ -371,6 +372,8 @@ def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
     .. [1] REFERENCES.md, section C.1 (mapping recipe from a bond graph to a Bayesian
        network).
     """
+    if not isinstance(dag, nx.DiGraph) and isinstance(getattr(dag, "digraph", None), nx.DiGraph):
+        dag = dag.digraph  # a prognosis.dag.PropagationDAG (a higher layer: not imported)
     if not isinstance(dag, nx.DiGraph) or isinstance(dag, nx.MultiDiGraph):
         raise NetworkSpecificationError(
             f"network structure: expected a networkx.DiGraph, found {type(dag).__name__}"

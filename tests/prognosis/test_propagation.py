@@ -47,6 +47,8 @@ from prognosis.catalogue import catalogue_from_dict
 from prognosis.exceptions import CatalogueError, NetworkSpecificationError
 from prognosis.network import validate_structure
 from prognosis.propagation import (
+    PropagationDAG,
+    build_propagation_dag,
     component_signatures,
     dag_to_frame,
     draw_propagation_dag,
@@ -419,3 +421,69 @@ def test_drawing_highlights_ranked_paths_and_refuses_a_non_path(tmp_path):
     assert out.stat().st_size > 0
     with pytest.raises(NetworkSpecificationError, match="is not a path of the DAG"):
         draw_propagation_dag(dag, tmp_path / "bad.png", highlight=[([res, comp], 0.1)])
+
+
+
+# ---------------------------------------------------------------------------------------
+# The PropagationDAG value
+# ---------------------------------------------------------------------------------------
+
+
+def test_build_propagation_dag_is_a_validated_value_equal_to_the_fsm():
+    arrs = _arrs("dc_motor")
+    dag = build_propagation_dag(arrs)
+    assert isinstance(dag, PropagationDAG)
+    assert dict(dag.signature) == _fsm_by_component(arrs)
+    graph = propagation_dag(arrs)
+    assert set(dag.digraph.edges) == set(graph.edges)
+    assert dag.components == tuple(n for n, a in graph.nodes(data="layer") if a == "component")
+    assert set(dag.residuals) == set(arrs.names)
+    # every attribute is kept: the edge table is the same from either form
+    assert dag_to_frame(dag).equals(dag_to_frame(graph))
+    # the component-level FSM of the library is accepted as the expected signature
+    PropagationDAG(graph, expected_signature=_fsm_by_component(arrs))
+    with pytest.raises(nx.NetworkXError, match="Frozen graph"):
+        dag.digraph.add_edge("magnet", "ARR_j_a")
+    with pytest.raises(AttributeError):
+        dag.components = ()  # type: ignore[misc]
+    copy = dag.to_networkx()
+    copy.add_node("extra", layer="component")
+    assert "extra" not in dag.digraph
+
+
+def _small(edges, layers):
+    g = nx.DiGraph(edges)
+    nx.set_node_attributes(g, layers, "layer")
+    return g
+
+
+@pytest.mark.parametrize(("graph", "expected", "match"), [
+    (_small([("a", "v"), ("v", "w"), ("w", "v"), ("v", "R")],
+            {"a": "component", "v": "variable", "w": "variable", "R": "residual"}),
+     None, "cycle"),
+    (_small([("a", "R")], {"a": "component", "R": "sensor"}), None, "layer"),
+    (_small([("a", "R")], {"a": "component"}), None, "layer"),
+    (_small([("a", "R1"), ("b", "R2")],
+            {"a": "component", "b": "component", "R1": "residual", "R2": "residual"}),
+     {"a": ["R1"], "b": ["R1"]}, r"component 'b' reaches \['R2'\], but the signature marks "
+                                 r"\['R1'\]"),
+    (_small([("a", "R1")], {"a": "component", "R1": "residual"}),
+     {"a": ["R1"], "ghost": ["R1"]}, "names component 'ghost'"),
+])
+def test_propagation_dag_value_refuses_invalid_graphs(graph, expected, match):
+    with pytest.raises(NetworkSpecificationError, match=match):
+        PropagationDAG(graph, expected_signature=expected)
+
+
+def test_a_fault_level_fsm_is_refused_as_expected_signature():
+    arrs = _arrs("dc_motor")
+    with pytest.raises(NetworkSpecificationError, match="component-level"):
+        PropagationDAG(propagation_dag(arrs), expected_signature=fault_signature_matrix(arrs))
+
+
+def test_network_builders_accept_the_value():
+    from prognosis.learning import component_prior_cpds  # noqa: F401 - importable
+
+    arrs = _arrs("dc_motor")
+    dag = build_propagation_dag(arrs)
+    assert set(validate_structure(dag).nodes) == set(dag.digraph.nodes)
