@@ -16,7 +16,7 @@ import networkx as nx
 import numpy as np
 import pandas as pd
 
-__all__: list[str] = []
+__all__ = ["draw_bars", "draw_heatmap", "draw_peaks", "draw_layered"]
 
 #: Residual peaks below this are drawn at this value on the log axis.
 _PEAK_FLOOR = 1e-3
@@ -61,7 +61,7 @@ def _save(fig: Any, path: Path) -> None:
     fig.savefig(path, dpi=_DPI)
 
 
-def _draw_bars(
+def draw_bars(
     labels: Sequence[str],
     values: Sequence[float],
     path: Path,
@@ -71,6 +71,23 @@ def _draw_bars(
     log: bool = False,
     markers: Sequence[float] | None = None,
 ) -> None:
+    """A horizontal bar chart, one bar per label, with optional tick markers.
+
+    Parameters
+    ----------
+    labels : sequence of str
+        Bar labels, top to bottom.
+    values : sequence of float
+        Bar lengths.
+    path : pathlib.Path
+        PNG written.
+    title, xlabel : str
+        Texts.
+    log : bool
+        Logarithmic value axis.
+    markers : sequence of float, optional
+        One tick per bar (NaN for none), such as the priors under posteriors.
+    """
     vals = np.asarray(values, dtype=float)
     ticks = np.asarray(markers if markers is not None else [], dtype=float)
     both = np.concatenate([vals, ticks])
@@ -111,7 +128,7 @@ def _draw_bars(
         _save(fig, path)
 
 
-def _draw_heatmap(
+def draw_heatmap(
     table: pd.DataFrame,
     path: Path,
     *,
@@ -120,6 +137,21 @@ def _draw_heatmap(
     vmax: float,
     cbar: str,
 ) -> None:
+    """A heat map of a table with its values printed in the cells.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        Rows by columns of numbers.
+    path : pathlib.Path
+        PNG written.
+    title : str
+        Title.
+    vmin, vmax : float
+        Colour range.
+    cbar : str
+        Colour-bar label.
+    """
     data = table.to_numpy(dtype=float)
     n_rows, n_cols = data.shape
     with _style():
@@ -149,13 +181,28 @@ def _draw_heatmap(
         _save(fig, path)
 
 
-def _draw_peaks(
+def draw_peaks(
     rows: pd.DataFrame,
     key: pd.Series,
     order: list[str],
     residuals: list[str],
     path: Path,
 ) -> None:
+    """Box plots of peak |r| / threshold per residual, one box per group.
+
+    Parameters
+    ----------
+    rows : pandas.DataFrame
+        Campaign rows with ``<residual>:peak`` columns.
+    key : pandas.Series
+        Group of each row (fault or component, ``"nominal"`` for none).
+    order : list of str
+        Groups in display order.
+    residuals : list of str
+        Residuals, one panel each.
+    path : pathlib.Path
+        PNG written.
+    """
     n = len(residuals)
     ncols = min(3, n)
     nrows = math.ceil(n / ncols)
@@ -242,13 +289,26 @@ def _layer_positions(graph: nx.DiGraph) -> dict[str, tuple[float, float]]:
     return pos
 
 
-def _draw_layered(
+def draw_layered(
     graph: nx.DiGraph,
     path: Path,
     *,
     title: str,
     notes: Mapping[str, str] | None = None,
 ) -> None:
+    """A layered drawing of a graph whose nodes carry a ``layer`` attribute.
+
+    Parameters
+    ----------
+    graph : networkx.DiGraph
+        Components, variables and residuals.
+    path : pathlib.Path
+        PNG written.
+    title : str
+        Title.
+    notes : Mapping[str, str], optional
+        Extra text shown beside some nodes (such as their priors).
+    """
     from matplotlib.patches import FancyArrowPatch
 
     layers = nx.get_node_attributes(graph, "layer")

@@ -19,11 +19,11 @@ from prognosis.inference import diagnose, propagation_paths
 from prognosis.learning import learn_network
 from prognosis.report import (
     ReportError,
-    _results_frame,
     default_examples,
     detection_table,
     write_report,
 )
+from prognosis.report_data import results_frame as _results_frame
 
 COMPONENTS = ("armature", "bearing", "magnet", "rotor")
 RESIDUALS = ("ARR_j_a", "ARR_j_m")
@@ -297,7 +297,7 @@ def test_failed_run_keeps_the_previous_report(setup, report, tmp_path, monkeypat
     def broken(*args, **kwargs):
         raise RuntimeError("drawing failed")
 
-    monkeypatch.setattr(report_module, "_draw_peaks", broken)
+    monkeypatch.setattr(report_module, "draw_peaks", broken)
     with pytest.raises(RuntimeError, match="drawing failed"):
         write_report(out, **setup, title="second")
     assert index.read_text(encoding="utf-8") == before
@@ -363,3 +363,43 @@ def test_default_examples_skip_silent_scenarios(setup):
                     for label, p in default_examples(setup["network"], frame))
     assert "bearing" in examples[(1, 1)]
     assert f"of {len(rows)} scenarios" in examples[(1, 1)]
+
+
+def test_report_formats_given_data_without_running_inference(setup, tmp_path, monkeypatch):
+    """write_report(data=...) only formats: with every query engine broken it still
+    writes the same tables as a report that computed its own data."""
+    from prognosis import engines, mpe
+    from prognosis.report_data import build_report_data
+
+    data = build_report_data(setup["network"], setup["results"])
+    assert data.examples and data.detection is not None
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the report ran a query")
+
+    monkeypatch.setattr(engines, "marginals", refuse)
+    monkeypatch.setattr(mpe, "max_product_mpe", refuse)
+    index = write_report(tmp_path / "r", **setup, data=data)
+    tables = index.parent / "tables"
+    assert (tables / "detection.csv").is_file()
+    assert (tables / "example_01_paths.csv").is_file()
+    np.testing.assert_allclose(pd.read_csv(tables / "detection.csv").iloc[:, 1:].to_numpy(),
+                               data.detection.iloc[:, 1:].to_numpy())
+    shown = pd.read_csv(tables / "example_01_posterior.csv")
+    np.testing.assert_allclose(shown["probability"],
+                               data.examples[0].diagnosis.posterior["probability"])
+
+
+def test_report_module_imports_no_query_module():
+    import ast
+
+    source = Path(__file__).resolve().parents[2] / "prognosis" / "report.py"
+    names = set()
+    for node in ast.walk(ast.parse(source.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+    queries = {"prognosis.inference", "prognosis.engines", "prognosis.paths", "prognosis.mpe",
+               "prognosis.batch", "prognosis.accuracy", "prognosis.network"}
+    assert not names & queries, sorted(names & queries)
