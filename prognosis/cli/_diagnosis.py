@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 from typing import Any
 
 from bg_core.exceptions import DataError
@@ -182,136 +180,49 @@ def _fsm(args: argparse.Namespace) -> int:
     return 0
 
 
-def _read_frame(path: str) -> Any:
-    import pandas as pd
-
-    p = Path(path)
-    if not p.is_file():
-        raise DataError(f"--data {path}: file not found")
-    try:
-        if p.suffix.lower() == ".parquet":
-            return pd.read_parquet(p)
-        if p.suffix.lower() == ".csv":
-            return pd.read_csv(p)
-    except (ValueError, OSError) as err:
-        raise DataError(f"--data {path}: cannot read it ({err})") from None
-    raise DataError(f"--data {path}: expected a .csv or .parquet file")
-
-
-def _read_thresholds(path: str) -> dict[str, float]:
-    p = Path(path)
-    if not p.is_file():
-        raise DataError(f"--thresholds {path}: file not found")
-    text = p.read_text(encoding="utf-8")
-    out: dict[str, float] = {}
-    if p.suffix.lower() == ".json":
-        try:
-            doc = json.loads(text)
-        except json.JSONDecodeError as err:
-            raise DataError(f"--thresholds {path}: malformed JSON ({err.msg}, line "
-                            f"{err.lineno})") from None
-        if not isinstance(doc, dict):
-            raise DataError(f"--thresholds {path}: expected an object {{ARR name: value}}")
-        items = list(doc.items())
-    elif p.suffix.lower() == ".csv":
-        import csv
-
-        rows = list(csv.reader(text.splitlines()))
-        if rows and rows[0] and rows[0][0].strip().lower() == "name":
-            rows = rows[1:]
-        items = [(r[0], r[1] if len(r) > 1 else "") for r in rows if r]
-    else:
-        raise DataError(f"--thresholds {path}: expected a .json or .csv file")
-    for k, v in items:
-        try:
-            out[str(k).strip()] = float(v)
-        except (TypeError, ValueError):
-            raise DataError(f"--thresholds {path}: threshold of {k!r} is not a number "
-                            f"({v!r})") from None
-    return out
-
-
 def _residuals(args: argparse.Namespace) -> int:
-    from bg_core.arr import derive_arrs
-    from bg_core.fsm import fault_signature_matrix
-    from bg_core.residuals import (
-        adaptive_thresholds,
-        coherence,
-        evaluate_residuals,
-        isolation_over_time,
+    from prognosis.monitoring import (
+        evaluate_record,
+        read_record,
+        read_thresholds,
+        write_record_frame,
     )
 
     out = check_out_path(args.out, (".csv", ".parquet")) if args.out else None
     if args.persistence < 1:
         raise DataError(f"--persistence {args.persistence}: expected at least 1")
-    data = _read_frame(args.data)
+    data = read_record(args.data, source=f"--data {args.data}")
     bg = load_model_arg(args.model)
-    arrs = derive_arrs(bg, sensors=_sensor_list(args.sensors),
-                       unknown_inputs=args.unknown_input)
-    kw = {"time": args.time, "window": args.window, "repair": args.repair}
-    res = evaluate_residuals(arrs, data, **kw)
+    thresholds = None
     if args.thresholds:
-        thr: Any = _read_thresholds(args.thresholds)
-        unknown = [k for k in thr if k not in res.names]
-        if unknown:
-            raise DataError(f"--thresholds {args.thresholds}: {unknown[0]!r} is not an ARR "
-                            f"of {bg.name!r} (ARRs: {', '.join(res.names)})")
-        method = "fixed"
-    else:
-        thr = adaptive_thresholds(arrs, data, noise=args.noise, **kw)
-        method = "adaptive"
-    coh = coherence(res, thr, persistence=args.persistence)
-    first = coh.first_alarm()
-    fsm = fault_signature_matrix(arrs)
-    trace = isolation_over_time(coh, fsm)
-    import numpy as np
-
-    summary = {}
-    for j, n in enumerate(res.names):
-        summary[n] = {"max_abs": float(np.max(np.abs(res.values[:, j]))),
-                      "threshold": (float(thr[n]) if method == "fixed"
-                                    else float(np.max(thr.values[:, j]))),
-                      "alarms": int(coh.values[:, j].sum()), "first_alarm": first[n]}
+        thresholds = read_thresholds(args.thresholds, source=f"--thresholds {args.thresholds}")
+    result = evaluate_record(
+        bg, data, thresholds=thresholds, sensors=_sensor_list(args.sensors),
+        unknown_inputs=args.unknown_input, noise=args.noise, time=args.time,
+        window=args.window, persistence=args.persistence, repair=args.repair,
+        thresholds_source=f"--thresholds {args.thresholds}",
+    )
     if out is not None:
-        df = res.to_frame()
-        for j, n in enumerate(res.names):
-            df[f"{n}_alarm"] = coh.values[:, j].astype(int)
-        df.attrs = {}
-        import os
-
-        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-        try:
-            (df.to_parquet(tmp, index=False) if out.suffix.lower() == ".parquet"
-             else df.to_csv(tmp, index=False))
-            os.replace(tmp, out)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
-    segments = [{"t_start": a, "t_end": b, "pattern": list(iso.pattern),
-                 "status": iso.status, "candidates": list(iso.candidates)}
-                for a, b, iso in trace.segments]
+        write_record_frame(result, out)
     if args.format == "json":
-        emit({"model": bg.name, "samples": int(res.t.size), "residuals": list(res.names),
-              "threshold_method": method, "summary": summary, "isolation": segments,
-              "notes": list(res.notes), "ignored_columns": list(res.ignored),
-              "out": str(out) if out else None})
+        emit({**result.to_dict(), "out": str(out) if out else None})
         return 0
-    rows = [{"residual": n, **s} for n, s in summary.items()]
+    rows = result.summary_rows()
     cols = ["residual", "max_abs", "threshold", "alarms", "first_alarm"]
     if args.format == "csv":
         emit_table(rows, cols, "csv")
         return 0
-    say(f"model {bg.name!r}: {res.t.size} samples, {len(res.names)} residuals, "
-        f"{method} thresholds")
+    say(f"model {result.model!r}: {result.samples} samples, {len(result.residuals)} residuals, "
+        f"{result.threshold_method} thresholds")
     emit_table(rows, cols, "table")
-    last = trace.segments[-1][2] if trace.segments else None
+    last = result.final
     if last is not None:
-        say(f"at the end of the record: {last.status}"
-            + (f" (candidates: {', '.join(last.candidates)})" if last.candidates else ""))
-    for note in res.notes:
+        say(f"at the end of the record: {last['status']}"
+            + (f" (candidates: {', '.join(last['candidates'])})" if last["candidates"] else ""))
+    for note in result.notes:
         say(f"note: {note}")
-    if res.ignored:
-        say(f"note: columns ignored: {', '.join(res.ignored)}")
+    if result.ignored_columns:
+        say(f"note: columns ignored: {', '.join(result.ignored_columns)}")
     if out:
         say(f"residuals and alarms written to {out}")
     return 0
