@@ -177,7 +177,8 @@ def _plot_reliability(report: AccuracyReport, path: Path, figure: Any) -> Path:
     top.set_ylim(-0.02, 1.02)
     top.set_ylabel("observed frequency of 'faulty'")
     top.set_title(
-        f"Reliability of P(component faulty | alarms)\nBrier {format_value(report.summary['brier'])}, "
+        "Reliability of P(component faulty | alarms)\n"
+        f"Brier {format_value(report.summary['brier'])}, "
         f"ECE {format_value(report.summary['ece'])}",
         fontsize=10,
     )

@@ -134,10 +134,10 @@ class PropagationDAG:
     >>> dag = PropagationDAG(g, expected_signature={"stator": ["R1"]})
     >>> dag.components, dag.residuals, sorted(dag.signature["stator"])
     (('stator',), ('R1',), ['R1'])
-    >>> PropagationDAG(g, expected_signature={"stator": []})
+    >>> PropagationDAG(g, expected_signature={"stator": []})  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    prognosis.exceptions.NetworkSpecificationError: propagation DAG: component 'stator' reaches ['R1'], but the signature marks []
+    prognosis.exceptions.NetworkSpecificationError: ... 'stator' reaches ['R1'], but ... []
     """
 
     graph: nx.DiGraph = field(repr=False)

@@ -143,8 +143,8 @@ def draw_propagation_dag(
     Parameters
     ----------
     dag : PropagationDAG or networkx.DiGraph
-        A propagation DAG (:func:`~prognosis.propagation.propagation_dag`) or any DAG whose nodes carry
-        ``layer``.
+        A propagation DAG (:func:`~prognosis.propagation.propagation_dag`) or any DAG
+        whose nodes carry ``layer``.
     path : str or path-like
         Output file; the format follows the suffix (``.png``, ``.svg``, ``.pdf``).
     posterior : mapping of str to float, optional

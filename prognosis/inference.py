@@ -1,4 +1,4 @@
-"""Diagnosis queries on a PrognosisNetwork: diagnose() and its Diagnosis, one import for all queries.
+"""Diagnosis queries on a PrognosisNetwork: diagnose() and Diagnosis, one import for all.
 
 Three exact engines answer the same questions:
 

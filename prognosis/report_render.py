@@ -53,7 +53,7 @@ class KeyValues:
 
 @dataclass(frozen=True)
 class Table:
-    """A table shown in the page (at most ``max_rows`` rows; 0: caption only) and kept in full as ``tables/<csv>``."""
+    """A table: shown in the page (``max_rows`` rows; 0: caption only), in full in the CSV."""
 
     frame: pd.DataFrame
     csv: str  # file name under tables/
