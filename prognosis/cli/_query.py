@@ -277,9 +277,11 @@ def _write_table(table: Any, out: Path) -> None:
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise DataError(f"--out {out}: cannot create its folder ({err.strerror})") from None
-    tmp = out.with_name(f".{out.name}.tmp")
+    from bg_core.fileio import atomic_write
+
     if suffix == ".csv":
-        table.to_csv(tmp, index=False)
+        with atomic_write(out, "w") as fh:
+            table.to_csv(fh, index=False)
     else:
-        table.to_parquet(tmp, index=False)
-    tmp.replace(out)
+        with atomic_write(out, "wb") as fh:
+            table.to_parquet(fh, index=False)
