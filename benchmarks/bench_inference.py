@@ -1,6 +1,7 @@
 """Time of a full component posterior, pgmpy VariableElimination vs pyAgrum LazyPropagation.
 
-Run: ``python benchmarks/bench_inference.py [--repeats N] [--rows N]``.
+Run: ``python benchmarks/bench_inference.py [--repeats N] [--rows N] [--quick]``
+(``--quick``: 50 repeats and 2,000 rows, about a quarter of the time).
 
 Two diagnosis-shaped networks are built here (no campaign, no bond graph): one traction
 drive (supply, stator, rotor, bearing, gearbox; three deviation variables: current,
@@ -164,7 +165,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=200, help="pyAgrum repeats")
     parser.add_argument("--rows", type=int, default=10_000, help="campaign rows to learn from")
+    parser.add_argument("--quick", action="store_true", help="50 repeats, 2,000 rows")
     args = parser.parse_args()
+    if args.quick:
+        args.repeats, args.rows = 50, 2_000
 
     # label, drives, supply residuals, target per full posterior, pgmpy repeats
     cases = [("drive (1 drive)", 1, 0, 0.002, 5), ("train (16 drives)", 16, 8, 0.050, 2)]
