@@ -57,6 +57,16 @@ logger = logging.getLogger("prognosis.network")
 
 _XML_VARIABLE = re.compile(r"<VARIABLE\b", re.IGNORECASE)
 _XML_PROPERTY = re.compile(r"<PROPERTY>(.*?)</PROPERTY>", re.DOTALL | re.IGNORECASE)
+_CPD_ROW = re.compile(r"(?:\(([^)]+)\)|table|default)\s*((?:[-+0-9eE.]+\s*,?\s*)+)")
+_NUMBER = re.compile(r"[-+0-9eE.]+")
+
+
+def _cpd_row_tokens(text: str, location: int, tokens: Any) -> list[str]:
+    """Parse action of a table row: its parent states, then its numbers, as pgmpy's."""
+    match = _CPD_ROW.match(tokens[0])
+    assert match is not None  # the same expression matched the same text
+    states = [s.strip() for s in match.group(1).split(",")] if match.group(1) else []
+    return [*states, *_NUMBER.findall(match.group(2))]
 
 
 def network_file_format(path: Path, fmt: str | None) -> str:
@@ -177,10 +187,12 @@ def bif_grammar() -> tuple[tuple[Any, Any, Any], tuple[Any, Any]]:
     """The BIF grammar for pgmpy's ``BIFReader``, built once per process.
 
     It is the grammar of pgmpy 1.1.2's ``BIFReader.get_variable_grammar`` and
-    ``get_probability_grammar`` with one change: their two words built from
+    ``get_probability_grammar`` with two changes: their two words built from
     ``pyparsing.unicode.alphanums`` (a set of about 130,000 characters that pyparsing
     collapses into ranges every time a reader is made, about 2 s per file read) are
-    the equivalent regular expression ``[\\w.-]+`` here.
+    the equivalent regular expression ``[\\w.-]+`` here; and a row of a probability
+    table is one regular expression instead of a token per number (same tokens, about
+    fifty times faster on large tables).
 
     Returns
     -------
@@ -214,19 +226,14 @@ def bif_grammar() -> tuple[tuple[Any, Any, Any], tuple[Any, Any]]:
     property_expr = pp.Suppress("property") + pp.CharsNotIn(";") + pp.Suppress(";")
 
     word_expr = word + pp.Suppress(pp.Optional("|")) + pp.Suppress(pp.Optional(","))
-    num_expr = pp.Word(pp.nums + "-" + "+" + "e" + "E" + ".") + pp.Suppress(pp.Optional(","))
     probability_expr = (
         pp.Suppress("probability") + pp.Suppress("(") + pp.OneOrMore(word_expr) + pp.Suppress(")")
     )
-    row_state = pp.Regex(r"[^,)]+").set_parse_action(lambda t: t[0].strip())
-    optional_expr = (
-        pp.Suppress("(")
-        + row_state
-        + pp.ZeroOrMore(pp.Suppress(",") + row_state)
-        + pp.Suppress(")")
-    )
-    attributes = optional_expr | pp.Suppress("table") | pp.Suppress("default")
-    cpd_expr = attributes + pp.OneOrMore(num_expr)
+    # One table row -- "(state, ...) p, p, ...;", "table p, ...;" or "default p, ...;" --
+    # as a single regular expression, split into the tokens pgmpy's grammar gives (the
+    # parent states, then the numbers): pgmpy's token-by-token grammar takes about 20 us
+    # per number, half a minute for a table of 16,000 rows.
+    cpd_expr = pp.Regex(_CPD_ROW.pattern).set_parse_action(_cpd_row_tokens)
     return (name_expr, variable_state_expr, property_expr), (probability_expr, cpd_expr)
 
 

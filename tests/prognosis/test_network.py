@@ -711,3 +711,79 @@ def test_network_file_limits_are_checked_before_parsing(tmp_path):
                        r"\(max_variables"):
         load_network(path, max_variables=3)
     assert load_network(path, max_variables=4).nodes
+
+
+TABLE_BIF = """network t {
+}
+variable a {
+  type discrete [ 2 ] { ok, faulty };
+}
+variable b {
+  type discrete [ 3 ] { low, normal, high };
+}
+variable c {
+  type discrete [ 2 ] { ok, faulty };
+}
+variable v {
+  type discrete [ 3 ] { low, normal, high };
+}
+probability ( a ) {
+  table 0.99,0.01;
+}
+probability ( b ) {
+  table 2.5e-1 0.5 , 0.25 ;
+}
+probability ( c ) {
+  table 0.9, 0.1 ;
+}
+probability ( v | c, a, b ) {
+  (faulty, ok, low) 0.1, 0.2, 0.7;
+  ( ok , ok , normal ) 0.05,0.9,0.05;
+  (ok, faulty, high) 1e-3, 0.998, 1E-3;
+  (ok, ok, low) 0.2, 0.6, 0.2;
+  (ok, ok, high) 0.2, 0.6, 0.2;
+  (ok, faulty, low) 0.3, 0.4, 0.3;
+  (ok, faulty, normal) 0.3, 0.4, 0.3;
+  (faulty, ok, normal) 0.1, 0.8, 0.1;
+  (faulty, ok, high) 0.7, 0.2, 0.1;
+  (faulty, faulty, low) 0.6, 0.3, 0.1;
+  (faulty, faulty, normal) 0.5, 0.4, 0.1;
+  (faulty, faulty, high) 0.4, 0.4, 0.2;
+}
+"""
+
+
+def test_fast_table_rows_read_like_pgmpys_own_reader(tmp_path):
+    """Rows out of order, odd spacing, commas or blanks, exponents: the one-regex row of
+    our grammar gives the same tables as pgmpy's token grammar."""
+    from pgmpy.readwrite import BIFReader
+
+    net = load_network(_write(tmp_path / "t.bif", TABLE_BIF))
+    stock = BIFReader(string=TABLE_BIF).get_model()
+    for node in net.nodes:
+        cpd = stock.get_cpds(node)
+        assert net.parents[node] == tuple(cpd.variables[1:])
+        np.testing.assert_array_equal(net.cpd(node).values, cpd.get_values())
+    assert net.cpd("v").column({"c": "ok", "a": "faulty", "b": "high"}) == {
+        "low": 1e-3, "normal": 0.998, "high": 1e-3}
+
+
+def test_a_large_table_reads_in_seconds(tmp_path):
+    """A 16,384-column table (1.6 MB): half a minute with pgmpy's token grammar."""
+    import itertools
+    import time
+
+    parents = [f"c{i}" for i in range(14)]
+    parts = ["network big {\n}\n"]
+    parts += [f"variable {p} {{\n  type discrete [ 2 ] {{ ok, faulty }};\n}}\n" for p in parents]
+    parts.append("variable R {\n  type discrete [ 2 ] { 0, 1 };\n}\n")
+    parts += [f"probability ( {p} ) {{\n  table 0.99, 0.01 ;\n}}\n" for p in parents]
+    parts.append(f"probability ( R | {', '.join(parents)} ) {{\n")
+    parts += [f"  ({', '.join(cfg)}) 0.9, 0.1;\n"
+              for cfg in itertools.product(("ok", "faulty"), repeat=len(parents))]
+    parts.append("}\n")
+    path = _write(tmp_path / "big.bif", "".join(parts))
+    start = time.perf_counter()
+    net = load_network(path)
+    assert time.perf_counter() - start < 10
+    assert net.cpd("R").values.shape == (2, 2 ** 14)
