@@ -427,7 +427,7 @@ def load_network(
         :data:`prognosis.network_files.MAX_NETWORK_FILE_BYTES`, 4 MiB).
     max_variables : int, optional
         Refuse files that declare more variables, before parsing (default
-        :data:`prognosis.network_files.MAX_NETWORK_VARIABLES`, 2000): pgmpy's reader
+        :data:`prognosis.network_files.MAX_NETWORK_VARIABLES`, 1000): pgmpy's reader
         takes about 10 ms per variable.
 
     Returns

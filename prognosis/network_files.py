@@ -47,9 +47,11 @@ __all__ = [
 
 #: Largest network file read, in bytes (4 MiB; the EMU traction network is 0.1 MB).
 MAX_NETWORK_FILE_BYTES: int = 4 * 1024 * 1024
-#: Most variables a network file may declare (pgmpy's reader takes about 10 ms each;
-#: the EMU traction network has 28, the 16-drive benchmark train 233).
-MAX_NETWORK_VARIABLES: int = 2000
+#: Most variables a network file may declare: pgmpy's reader takes about 10 ms each
+#: (20 ms on a loaded machine), and ``prognosis query`` on a file of 1,000 variables
+#: takes about 20 s in all; the EMU traction network has 28, the 16-drive benchmark
+#: train 233.
+MAX_NETWORK_VARIABLES: int = 1000
 
 _SUFFIXES = {".bif": "bif", ".xml": "xmlbif", ".xmlbif": "xmlbif"}
 _BIF_VARIABLE = re.compile(r"(?m)^[ \t]*variable\s+([^\s{]+)\s*\{")
