@@ -297,6 +297,10 @@ def propagation_dag(
     graph acyclic while the component -> residual ancestor relation stays equal to the
     component-level fault signature matrix.
 
+    This returns the bare networkx graph, for the callers that still take one;
+    :func:`build_propagation_dag` returns the same graph as a validated
+    :class:`~prognosis.dag.PropagationDAG`.
+
     Parameters
     ----------
     arrs : ARRSet
