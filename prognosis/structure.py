@@ -22,6 +22,7 @@ import networkx as nx
 import numpy as np
 import pandas as pd
 
+from bg_core.fileio import readonly
 from prognosis.exceptions import NetworkSpecificationError
 
 __all__ = [
@@ -31,6 +32,15 @@ __all__ = [
     "TableCPD",
     "validate_structure",
     "check_campaign_data",
+    "NODE_NAME",
+    "NETWORK_NAME",
+    "WRITABLE_STATE",
+    "SUM_TOLERANCE",
+    "LOAD_SUM_TOLERANCE",
+    "node_order",
+    "one_line",
+    "resolve_pseudo_counts",
+    "check_cpds",
 ]
 
 logger = logging.getLogger("prognosis.network")
@@ -55,31 +65,50 @@ NOMINAL_STATES: Mapping[str, str] = MappingProxyType(
     {"component": "ok", "variable": "normal", "residual": "0"}
 )
 
-# Names that survive a BIF and an XMLBIF round trip unchanged (pgmpy's BIF grammar
-# reads words of letters, digits, "-", "_" and "."; XMLBIF outcomes allow letters,
-# digits and "_" only).
-_NODE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*")
+#: Node names that survive a BIF and an XMLBIF round trip unchanged (pgmpy's BIF
+#: grammar reads words of letters, digits, "-", "_" and "."; XMLBIF outcomes allow
+#: letters, digits and "_" only).
+NODE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*")
 _STATE_NAME = re.compile(r"[A-Za-z0-9_]+")
-# What each writer can carry through its reader: BIF splits states on commas and
-# whitespace and ends blocks at braces; XMLBIF rewrites anything but [A-Za-z0-9_].
-_WRITABLE_STATE = {
+#: Per file format, the state names its writer can carry through its reader, and their
+#: description for messages: BIF splits states on commas and whitespace and ends blocks
+#: at braces; XMLBIF rewrites anything but [A-Za-z0-9_].
+WRITABLE_STATE: Mapping[str, tuple[re.Pattern[str], str]] = {
     "bif": (re.compile(r"[^\s,;{}()\[\]|\"]+"), "no whitespace, quotes or ,;{}()[]|"),
     "xmlbif": (_STATE_NAME, "letters, digits or '_'"),
 }
-_NETWORK_NAME = re.compile(r"[A-Za-z0-9_\-]+")
+#: Network names that a BIF and an XMLBIF file can carry.
+NETWORK_NAME = re.compile(r"[A-Za-z0-9_\-]+")
 
-_SUM_TOLERANCE = 1e-9
-_LOAD_SUM_TOLERANCE = 1e-2  # pgmpy's own check_model tolerance, for foreign files
-
-
-
-def _readonly(array: np.ndarray) -> np.ndarray:
-    array = np.array(array, dtype=float, copy=True)
-    array.flags.writeable = False
-    return array
+#: How far a CPD column built by this package may stray from summing to 1.
+SUM_TOLERANCE = 1e-9
+#: The same for a CPD read from a foreign file (pgmpy's own check_model tolerance);
+#: columns within it are renormalised.
+LOAD_SUM_TOLERANCE = 1e-2
 
 
-def _one_line(err: BaseException) -> str:
+def one_line(err: BaseException) -> str:
+    """An exception as one line for an error message that names its source.
+
+    Parameters
+    ----------
+    err : BaseException
+        The exception, typically raised by a third-party reader.
+
+    Returns
+    -------
+    str
+        Its text with runs of whitespace collapsed; a ``KeyError`` reads
+        ``undeclared name 'x'`` (what pgmpy's readers raise for an undeclared name); the
+        exception's type name when it has no text.
+
+    Examples
+    --------
+    >>> one_line(ValueError("bad   value"))
+    'bad value'
+    >>> one_line(KeyError("ghost"))
+    "undeclared name 'ghost'"
+    """
     if isinstance(err, KeyError) and err.args:
         return f"undeclared name {err.args[0]!r}"
     text = " ".join(str(err).split())
@@ -161,14 +190,14 @@ class TableCPD:
                 f"CPD of node '{self.node}': values must be finite and non-negative"
             )
         sums = values.sum(axis=0)
-        bad = np.flatnonzero(np.abs(sums - 1.0) > _SUM_TOLERANCE)
+        bad = np.flatnonzero(np.abs(sums - 1.0) > SUM_TOLERANCE)
         if bad.size:
             j = int(bad[0])
             raise NetworkSpecificationError(
                 f"CPD of node '{self.node}': column {j} "
                 f"({self._configuration_text(j)}) sums to {float(sums[j]):.12g}; expected 1"
             )
-        object.__setattr__(self, "values", _readonly(values))
+        object.__setattr__(self, "values", readonly(values, dtype=float))
 
     # -- value semantics ------------------------------------------------------------
     def __eq__(self, other: object) -> bool:
@@ -301,13 +330,14 @@ class TableCPD:
 # ---------------------------------------------------------------------------------------
 
 
-def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
+def validate_structure(dag: Any) -> nx.DiGraph:
     """Check a layered fault-propagation DAG and fill in default states.
 
     Parameters
     ----------
-    dag : networkx.DiGraph
-        One node per component, variable and residual.  Node attributes: ``layer``
+    dag : networkx.DiGraph or prognosis.dag.PropagationDAG
+        One node per component, variable and residual (a PropagationDAG gives its
+        ``digraph``).  Node attributes: ``layer``
         (``"component"``, ``"variable"`` or ``"residual"``, required) and ``states``
         (sequence of state names; defaults to :data:`DEFAULT_STATES` of the layer).
 
@@ -342,6 +372,8 @@ def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
     .. [1] REFERENCES.md, section C.1 (mapping recipe from a bond graph to a Bayesian
        network).
     """
+    if not isinstance(dag, nx.DiGraph) and isinstance(getattr(dag, "digraph", None), nx.DiGraph):
+        dag = dag.digraph  # a prognosis.dag.PropagationDAG (a higher layer: not imported)
     if not isinstance(dag, nx.DiGraph) or isinstance(dag, nx.MultiDiGraph):
         raise NetworkSpecificationError(
             f"network structure: expected a networkx.DiGraph, found {type(dag).__name__}"
@@ -349,7 +381,7 @@ def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
     if dag.number_of_nodes() == 0:
         raise NetworkSpecificationError("network structure: the graph has no nodes")
     for node in dag.nodes:
-        if not isinstance(node, str) or not _NODE_NAME.fullmatch(node):
+        if not isinstance(node, str) or not NODE_NAME.fullmatch(node):
             raise NetworkSpecificationError(
                 f"node {node!r}: name must be a string of letters, digits, '_', '.' or '-' "
                 "(not starting with '.' or '-')"
@@ -379,7 +411,7 @@ def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
             )
         checked[node] = (layer, states)
     out = nx.DiGraph()
-    for node in _node_order(dag, {n: layer for n, (layer, _) in checked.items()}):
+    for node in node_order(dag, {n: layer for n, (layer, _) in checked.items()}):
         out.add_node(node, layer=checked[node][0], states=checked[node][1])
     for u, v in sorted(dag.edges):
         out.add_edge(u, v)
@@ -405,7 +437,29 @@ def validate_structure(dag: nx.DiGraph) -> nx.DiGraph:
 _LAYER_RANK = {"component": 0, "variable": 1, "residual": 2}
 
 
-def _node_order(graph: nx.DiGraph, layers: Mapping[str, str | None]) -> list[str]:
+def node_order(graph: nx.DiGraph, layers: Mapping[str, str | None]) -> list[str]:
+    """The canonical node order of a network: topological, layer by layer.
+
+    Parameters
+    ----------
+    graph : networkx.DiGraph
+        The network's graph (acyclic).
+    layers : Mapping[str, str or None]
+        Layer of each node; ``None`` when the network records no layers.
+
+    Returns
+    -------
+    list of str
+        With every layer known: components by name, variables in lexicographic
+        topological order, residuals by name; otherwise the lexicographic topological
+        order.
+
+    Examples
+    --------
+    >>> g = nx.DiGraph([("b", "R"), ("a", "v"), ("v", "R")])
+    >>> node_order(g, {"a": "component", "b": "component", "v": "variable", "R": "residual"})
+    ['a', 'b', 'v', 'R']
+    """
     topological = list(nx.lexicographical_topological_sort(graph))
     if any(layers.get(n) is None for n in topological):
         return topological
@@ -534,3 +588,105 @@ def check_campaign_data(
         codes = pd.Index(states).get_indexer(column.to_numpy(dtype=object))
         columns[node] = pd.Categorical.from_codes(codes, categories=list(states))
     return pd.DataFrame(columns)
+
+
+def resolve_pseudo_counts(node: str, shape: tuple[int, int], spec: Any) -> np.ndarray:
+    """The Dirichlet pseudo counts of one node's CPD, from a user's specification.
+
+    Parameters
+    ----------
+    node : str
+        The node (named in messages).
+    shape : (int, int)
+        States of the node by configurations of its sorted parents.
+    spec : float, array_like or Mapping[str, float or array_like]
+        One count for every cell, a full array, or either per node (missing nodes get
+        1.0); ``None`` is refused.
+
+    Returns
+    -------
+    numpy.ndarray
+        Positive finite counts of shape ``shape``.
+
+    Raises
+    ------
+    NetworkSpecificationError
+        If the counts are missing, of the wrong shape, or not positive and finite.
+
+    Examples
+    --------
+    >>> resolve_pseudo_counts("R1", (2, 2), {"R1": 0.5}).tolist()
+    [[0.5, 0.5], [0.5, 0.5]]
+    """
+    value = spec.get(node, 1.0) if isinstance(spec, Mapping) else spec
+    if value is None:
+        raise NetworkSpecificationError(
+            f"node '{node}': the dirichlet prior needs pseudo_counts; expected positive counts"
+        )
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 0:
+        array = np.full(shape, float(array))
+    if array.shape != shape:
+        raise NetworkSpecificationError(
+            f"node '{node}': pseudo_counts have shape {array.shape}; expected {shape} "
+            "(states x configurations of the sorted parents)"
+        )
+    if not np.all(np.isfinite(array)) or np.any(array <= 0):
+        raise NetworkSpecificationError(
+            f"node '{node}': pseudo_counts must be positive and finite; a zero count leaves "
+            "unseen parent configurations undefined"
+        )
+    return array
+
+
+def check_cpds(structure: nx.DiGraph, cpds: Mapping[str, TableCPD]) -> None:
+    """Check that ``cpds`` holds exactly one CPD per node of ``structure``, agreeing with it.
+
+    Parameters
+    ----------
+    structure : networkx.DiGraph
+        A structure already accepted by :func:`validate_structure`.
+    cpds : Mapping[str, TableCPD]
+        The CPDs by node.
+
+    Raises
+    ------
+    NetworkSpecificationError
+        If a CPD is missing, belongs to no node or to another node, is not a
+        :class:`TableCPD`, or disagrees with the structure (states, parents, parent
+        states).
+    """
+    extra = sorted(set(cpds) - set(structure.nodes))
+    if extra:
+        raise NetworkSpecificationError(
+            f"CPD given for node '{extra[0]}', which is not in the structure"
+        )
+    for node in structure.nodes:
+        if node not in cpds:
+            raise NetworkSpecificationError(f"node '{node}' has no CPD; expected one per node")
+        cpd = cpds[node]
+        if not isinstance(cpd, TableCPD):
+            raise NetworkSpecificationError(
+                f"CPD of node '{node}': expected a TableCPD, found {type(cpd).__name__}"
+            )
+        if cpd.node != node:
+            raise NetworkSpecificationError(
+                f"CPD given for node '{node}' is the CPD of node '{cpd.node}'"
+            )
+        states = structure.nodes[node]["states"]
+        if cpd.states != states:
+            raise NetworkSpecificationError(
+                f"CPD of node '{node}': states {cpd.states}; expected {states} (structure)"
+            )
+        expected_parents = set(structure.predecessors(node))
+        if set(cpd.parents) != expected_parents or len(cpd.parents) != len(expected_parents):
+            raise NetworkSpecificationError(
+                f"CPD of node '{node}': parents {cpd.parents}; expected "
+                f"{tuple(sorted(expected_parents))} (structure)"
+            )
+        for parent, pstates in zip(cpd.parents, cpd.parent_states, strict=True):
+            if pstates != structure.nodes[parent]["states"]:
+                raise NetworkSpecificationError(
+                    f"CPD of node '{node}': parent '{parent}' states {pstates}; expected "
+                    f"{structure.nodes[parent]['states']} (structure)"
+                )
