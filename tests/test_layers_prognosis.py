@@ -25,8 +25,10 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("package", ("", "exceptions")),
     ("structure", ("structure",)),
     ("catalogue", ("catalogue_values", "catalogue")),
-    ("campaign values and store",
-     ("_campaign_store", "calibration", "campaign", "evaluator", "_preload")),
+    ("campaign values and store", ("_campaign_store", "campaign")),
+    ("campaign specification", ("spec_values", "campaign_spec")),
+    ("evaluator", ("calibration", "_model_setup", "_scenario_batch", "nominal_calibration",
+                   "evaluator", "_preload")),
     ("propagation DAG", ("dag", "dag_views", "propagation")),
     ("network container and files", ("network_model", "network_files")),
     ("network: the only pgmpy importer", ("network",)),
@@ -39,7 +41,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("report figures and rendering", ("_report_figures", "report_render")),
     ("report data and folder", ("report_data", "report_folder")),
     ("report", ("report",)),
-    ("pipeline", ("pipeline",)),
+    ("pipeline", ("diagnosis_system", "pipeline")),
     ("cli", ("cli._common", "cli._model", "cli._diagnosis", "cli._query", "cli._campaign",
              "cli._prognosis", "cli", "__main__")),
 )
@@ -53,10 +55,7 @@ UNDERSCORE_EXCEPTIONS: dict[tuple[str, str, str], str] = {
     **{("campaign", "_campaign_store", name): "campaign store helpers, not yet public names"
        for name in ("_Lock", "_part_files", "_part_number", "_prepare_directory",
                     "_read_parts", "_read_spec_file", "_write_part")},
-    ("evaluator", "calibration", "_VERSION"): "calibration file version, not yet public",
-    ("evaluator", "calibration", "_key"): "calibration cache key, not yet public",
-    ("_preload", "evaluator", "_setup"): "evaluator set-up for worker preloading",
-    ("pipeline", "campaign", "_thaw"): "campaign result thawing, not yet public",
+    ("diagnosis_system", "campaign", "_thaw"): "campaign result thawing, not yet public",
 }
 
 
