@@ -265,3 +265,103 @@ def test_compile_subset_and_scale(motor_data):
     res = evaluate_residuals(ev, motor_data, scale=True)
     assert res.names == ("ARR_j_m",) and res.scale.shape == res.values.shape
     assert np.all(res.scale >= np.abs(res.values) - 1e-12)
+
+
+# ----------------------------------------------------------------------------------
+# Non-finite residuals on finite data, non-finite data, epoch time stamps
+# ----------------------------------------------------------------------------------
+
+
+def _huge(df):
+    """A finite but extreme sensor sample: the differentiator overflows around it."""
+    i = df["i_a"].to_numpy().copy()
+    i[300] = 1e308
+    return _frame(df, i_a=i)
+
+
+def test_overflowing_sample_is_flagged_invalid_not_quiet(motor_data):
+    """A 1e308 sample makes residual samples non-finite: they are flagged invalid in the
+    result, its frame and the coherence vector (never 'no alarm'), with a note."""
+    res = evaluate_residuals(evaluator("dc_motor"), _huge(motor_data))
+    bad = ~np.isfinite(res.values)
+    assert bad.any(), "the test needs a record that overflows the operators"
+    np.testing.assert_array_equal(res.invalid, bad)
+    assert not res.invalid.flags.writeable
+    assert any("flagged invalid" in n and "ARR_j_a" in n for n in res.notes), res.notes
+    frame = res.to_frame()
+    assert [c for c in frame.columns if c.endswith("_invalid")] == [
+        "ARR_j_a_invalid", "ARR_j_m_invalid"]
+    np.testing.assert_array_equal(frame["ARR_j_a_invalid"].to_numpy(), bad[:, 0].astype(int))
+    coh = coherence(res, {"ARR_j_a": 1.0, "ARR_j_m": 1.0})
+    np.testing.assert_array_equal(coh.invalid, bad)
+    assert not coh.values[bad].any()
+    table = coh.to_frame()
+    col = table["ARR_j_a"]
+    assert col.isna().to_numpy().tolist() == bad[:, 0].tolist()  # missing, not 0
+    assert (table["ARR_j_a_invalid"] == bad[:, 0]).all()
+    fsm = fault_signature_matrix(arrs_of("dc_motor"))
+    trace = isolation_over_time(coh, fsm)
+    invalid = [(a, b) for a, b, iso in trace.segments if iso.status == "invalid"]
+    t_bad = res.t[bad.any(axis=1)]
+    assert invalid and invalid[0][0] == t_bad[0] and invalid[-1][1] == t_bad[-1]
+    assert "x" in "".join(trace.to_frame()["pattern"])
+
+
+def test_clean_records_have_no_invalid_flags(motor_data):
+    res = evaluate_residuals(evaluator("dc_motor"), motor_data)
+    assert res.invalid.shape == res.values.shape and not res.invalid.any()
+    assert not any(c.endswith("_invalid") for c in res.to_frame().columns)
+    coh = coherence(res, {"ARR_j_a": 1.0, "ARR_j_m": 1.0})
+    assert not coh.invalid.any()
+    assert coh.to_frame()["ARR_j_a"].dtype == int
+
+
+def test_non_finite_threshold_is_invalid_not_quiet():
+    res = ResidualResult("m", np.arange(3.0), ("r",), np.array([[0.], [5.], [5.]]), None,
+                         {}, (), ())
+    coh = coherence(res, {"r": float("nan")})
+    assert coh.invalid[:, 0].all() and not coh.values.any()
+
+
+@pytest.mark.parametrize("value, what", [(np.nan, "NaN"), (np.inf, "infinite"),
+                                         (-np.inf, "infinite")])
+def test_non_finite_sensor_data_is_rejected_naming_column_row_and_time(motor_data, value,
+                                                                       what):
+    """Non-finite sensor data without repair: a one-line error naming the column, the row
+    and the time, and both ways to repair (library keyword and CLI flag)."""
+    w = motor_data["w"].to_numpy().copy()
+    w[40] = value
+    with pytest.raises(DataError) as info:
+        evaluate_residuals(evaluator("dc_motor"), _frame(motor_data, w=w))
+    msg = str(info.value)
+    assert f"column 'w' is {what} at row 40 (t = 0.02)" in msg and "\n" not in msg
+    assert "repair=True (CLI: --repair)" in msg
+
+
+def test_epoch_offset_time_stamps_are_uniform(motor_data):
+    """t = 1e9 + k*dt is uniform sampling (the differences jitter by one ulp of 1e9):
+    accepted without repair, with residuals close to those on t = k*dt.  The inputs come
+    from the record (the model's inputs are expressions of model time)."""
+    t = motor_data["t"].to_numpy()
+    inputs = {"U": np.full(t.size, 24.0), "TL": 0.1 * (t > 0.5)}
+    clean = evaluate_residuals(evaluator("dc_motor"), _frame(motor_data, **inputs))
+    shifted = _frame(motor_data, t=1e9 + t, **inputs)
+    assert np.ptp(np.diff(shifted["t"].to_numpy())) > 1e-6 * (t[1] - t[0])  # jitter
+    res = evaluate_residuals(evaluator("dc_motor"), shifted)
+    assert res.t[0] == 1e9 and not any("resampled" in n for n in res.notes)
+    scale = np.max(np.abs(clean.values), axis=0)
+    assert np.max(np.abs(res.values - clean.values) / scale) < 1e-3
+
+
+def test_epoch_offset_gap_is_still_found(motor_data):
+    d = _gap(motor_data)
+    d["t"] = 1e9 + d["t"]
+    with pytest.raises(DataError, match=r"sampling is not uniform: the step before row 100 "
+                                        r".*pass repair=True \(CLI: --repair\)"):
+        evaluate_residuals(evaluator("dc_motor"), d)
+
+
+def test_time_stamps_too_coarse_for_the_step(motor_data):
+    d = _frame(motor_data, t=1e11 + motor_data["t"].to_numpy())
+    with pytest.raises(DataError, match="subtract the start time"):
+        evaluate_residuals(evaluator("dc_motor"), d)
