@@ -34,29 +34,20 @@ References
 from __future__ import annotations
 
 import hashlib
-import math
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import sympy
-from sympy.printing.c import C99CodePrinter
 
+from bg_core._c_printer import C_HELPERS, SIMD_FUNCTIONS, LanePrinter
 from bg_core.equations import StateEquations, T
 from bg_core.exceptions import SimulationError
 
 __all__ = ["ModelCode", "generate_model_code", "equations_fingerprint", "SIMD_FUNCTIONS"]
 
 #: Bump when the generated code changes meaning (it is part of the cache key).
-CODEGEN_VERSION = "10"
-
-#: libm functions that glibc's libmvec provides SIMD variants of (x86-64, glibc >= 2.35);
-#: each is declared ``#pragma omp declare simd`` so gcc may call the vector variant.
-SIMD_FUNCTIONS: dict[str, int] = {
-    "sin": 1, "cos": 1, "tan": 1, "asin": 1, "acos": 1, "atan": 1, "atan2": 2,
-    "sinh": 1, "cosh": 1, "tanh": 1, "exp": 1, "log": 1, "pow": 2,
-}
-
+CODEGEN_VERSION = "11"
 
 @dataclass(frozen=True, slots=True)
 class ModelCode:
@@ -114,159 +105,6 @@ def equations_fingerprint(eqs: StateEquations) -> str:
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()
-
-
-class _Printer(C99CodePrinter):  # type: ignore[misc]
-    """C99 printer for lane code: branch-free helpers, exact double literals."""
-
-    def __init__(self) -> None:
-        super().__init__({"strict": True, "order": "none"})
-        self.used: set[str] = set()
-
-    # numbers ---------------------------------------------------------------
-    def _print_Float(self, expr: sympy.Float) -> str:
-        return _double(float(expr))
-
-    def _print_Integer(self, expr: sympy.Integer) -> str:
-        return _double(float(int(expr)))
-
-    def _print_Rational(self, expr: sympy.Rational) -> str:
-        return _double(float(expr))
-
-    def _print_Pi(self, expr: sympy.Expr) -> str:
-        return _double(math.pi)
-
-    def _print_Exp1(self, expr: sympy.Expr) -> str:
-        return _double(math.e)
-
-    def _print_BooleanTrue(self, expr: sympy.Expr) -> str:
-        return "1"
-
-    def _print_BooleanFalse(self, expr: sympy.Expr) -> str:
-        return "0"
-
-    def _print_NaN(self, expr: sympy.Expr) -> str:
-        return "NAN"
-
-    def _print_Infinity(self, expr: sympy.Expr) -> str:
-        return "INFINITY"
-
-    def _print_NegativeInfinity(self, expr: sympy.Expr) -> str:
-        return "(-INFINITY)"
-
-    def _print_ComplexInfinity(self, expr: sympy.Expr) -> str:
-        return "NAN"
-
-    # powers ------------------------------------------------------------------
-    def _print_Pow(self, expr: sympy.Pow) -> str:
-        base, ex = expr.base, expr.exp
-        b = self._print(base)
-        if ex.is_Integer:
-            n = int(ex)
-            if n == 0:
-                return "1.0"
-            if abs(n) <= 4:
-                prod = "*".join([f"({b})"] * abs(n))
-                return f"({prod})" if n > 0 else f"(1.0/({prod}))"
-            self.used.add("pow")
-            return f"pow({b}, {_double(float(n))})"
-        if ex == sympy.S.Half:
-            return f"sqrt({b})"
-        if ex == -sympy.S.Half:
-            return f"(1.0/sqrt({b}))"
-        if ex.is_Rational and ex.q == 2 and abs(ex.p) <= 9:
-            k = (abs(ex.p) - 1) // 2
-            prod = "*".join([f"({b})"] * k + [f"sqrt({b})"])
-            return f"({prod})" if ex.p > 0 else f"(1.0/({prod}))"
-        self.used.add("pow")
-        return f"pow({b}, {self._print(ex)})"
-
-    # functions -------------------------------------------------------------
-    def _print_Function(self, expr: sympy.Expr) -> str:
-        name = type(expr).__name__
-        if name in SIMD_FUNCTIONS or name in ("sqrt", "cbrt", "log1p", "expm1", "hypot"):
-            self.used.add(name)
-            # cos through a SIMD wrapper: gcc would otherwise fuse sin(u) and cos(u) into
-            # a scalar sincos call and give up vectorising the loop
-            cname = "bg_cos" if name == "cos" else name
-            return f"{cname}({', '.join(self._print(a) for a in expr.args)})"
-        return str(super()._print_Function(expr))
-
-    def _print_cos(self, expr: sympy.Expr) -> str:
-        return self._print_Function(expr)
-
-    def _print_exp(self, expr: sympy.Expr) -> str:
-        self.used.add("exp")
-        return f"exp({self._print(expr.args[0])})"
-
-    def _print_log(self, expr: sympy.Expr) -> str:
-        self.used.add("log")
-        return f"log({self._print(expr.args[0])})"
-
-    def _print_Abs(self, expr: sympy.Expr) -> str:
-        return f"fabs({self._print(expr.args[0])})"
-
-    def _print_sign(self, expr: sympy.Expr) -> str:
-        return f"bg_sign({self._print(expr.args[0])})"
-
-    def _print_Heaviside(self, expr: sympy.Expr) -> str:
-        h0 = self._print(expr.args[1]) if len(expr.args) > 1 else "0.5"
-        return f"bg_heaviside({self._print(expr.args[0])}, {h0})"
-
-    def _print_Max(self, expr: sympy.Expr) -> str:
-        return self._fold("bg_max", expr.args)
-
-    def _print_Min(self, expr: sympy.Expr) -> str:
-        return self._fold("bg_min", expr.args)
-
-    def _fold(self, fn: str, args: Sequence[sympy.Expr]) -> str:
-        out = str(self._print(args[0]))
-        for a in args[1:]:
-            out = f"{fn}({out}, {self._print(a)})"
-        return out
-
-    # logic -------------------------------------------------------------------
-    def _print_Piecewise(self, expr: sympy.Piecewise) -> str:
-        pieces = list(expr.args)
-        if pieces[-1].cond == sympy.true:
-            out = str(self._print(pieces[-1].expr))
-            pieces = pieces[:-1]
-        else:
-            out = "NAN"
-        for e, c in reversed(pieces):
-            out = f"(({self._print(c)}) ? ({self._print(e)}) : ({out}))"
-        return out
-
-    def _print_ITE(self, expr: sympy.Expr) -> str:
-        c, a, b = expr.args
-        return f"(({self._print(c)}) ? ({self._print(a)}) : ({self._print(b)}))"
-
-    def _print_Relational(self, expr: sympy.Expr) -> str:
-        op = {"==": "==", "!=": "!=", "<": "<", "<=": "<=", ">": ">", ">=": ">="}[expr.rel_op]
-        return f"({self._print(expr.lhs)} {op} {self._print(expr.rhs)})"
-
-    def _print_And(self, expr: sympy.Expr) -> str:
-        return "(" + " & ".join(f"({self._print(a)})" for a in expr.args) + ")"
-
-    def _print_Or(self, expr: sympy.Expr) -> str:
-        return "(" + " | ".join(f"({self._print(a)})" for a in expr.args) + ")"
-
-    def _print_Not(self, expr: sympy.Expr) -> str:
-        return f"(!({self._print(expr.args[0])}))"
-
-    def _print_Symbol(self, expr: sympy.Symbol) -> str:
-        return str(expr.name)
-
-
-def _double(v: float) -> str:
-    if math.isnan(v):
-        return "NAN"
-    if math.isinf(v):
-        return "INFINITY" if v > 0 else "(-INFINITY)"
-    s = repr(v)
-    if "e" not in s and "." not in s:
-        s += ".0"
-    return s
 
 
 # ----------------------------------------------------------------------------------
@@ -512,7 +350,7 @@ def _loads(used: set[sympy.Basic], syms: _Syms, qindex: dict[sympy.Basic, int],
     return lines
 
 
-def _emit(printer: _Printer, defs: Sequence[tuple[sympy.Symbol, sympy.Expr]],
+def _emit(printer: LanePrinter, defs: Sequence[tuple[sympy.Symbol, sympy.Expr]],
           targets: Sequence[tuple[str, sympy.Expr]], syms: _Syms,
           qindex: dict[sympy.Basic, int], lane: bool) -> list[str]:
     """Loads, the definitions the targets need (in order) and the assignments."""
@@ -531,7 +369,7 @@ def _emit(printer: _Printer, defs: Sequence[tuple[sympy.Symbol, sympy.Expr]],
     return lines
 
 
-def _body(printer: _Printer, exprs: Sequence[sympy.Expr], targets: Sequence[str],
+def _body(printer: LanePrinter, exprs: Sequence[sympy.Expr], targets: Sequence[str],
           syms: _Syms, lane: bool) -> list[str]:
     """CSE of small expression lists (breakpoints) and their assignments."""
     if not exprs:
@@ -654,9 +492,10 @@ def _sparse_lu(n: int, pattern: set[tuple[int, int]], limit: int) -> list[str] |
     sol += [f"    b[{i}*W + l] = b{i};" for i in range(n)]
     return ["void bgk_lu(const double *restrict J, const double *restrict hinv,",
             "            double *restrict E, double *restrict dinv, double *restrict ok) {",
+            "  (void)J; (void)hinv; (void)E; (void)dinv; (void)ok;",
             "  for (int l = 0; l < W; l++) {", *lu, "  }", "}",
             "void bgk_sol(const double *restrict E, const double *restrict dinv,",
-            "             double *restrict b) {",
+            "             double *restrict b) {", "  (void)E; (void)dinv; (void)b;",
             "  for (int l = 0; l < W; l++) {", *sol, "  }", "}"]
 
 
@@ -729,13 +568,14 @@ def generate_model_code(eqs: StateEquations, *, lanes: int, jacobian: bool = Tru
     jac_h = finals_h[nx:nx + len(entries)]
     ft_h = finals_h[nx + len(entries):]
 
-    printer = _Printer()
+    printer = LanePrinter()
     body: list[str] = []
     try:
         lines = _emit(printer, lane_defs, [(f"dx[{i}*W + l]", e) for i, e in enumerate(f_h)],
                       syms, qindex, True)
         body += ["void bgk_rhs(const double *restrict tt, const double *restrict x,",
                  "             const double *restrict p, double *restrict dx) {",
+                 "  (void)tt; (void)x; (void)p; (void)dx;  /* a model may not use them all */",
                  "  for (int l = 0; l < W; l++) {", *("    " + x for x in lines), "  }", "}"]
         dl = ["for (int j = 0; j < NP; j++) q[j] = p[j];"]
         used: set[sympy.Basic] = set()
@@ -765,6 +605,7 @@ def generate_model_code(eqs: StateEquations, *, lanes: int, jacobian: bool = Tru
             body += ["void bgk_jac(const double *restrict tt, const double *restrict x,",
                      "             const double *restrict p, double *restrict f,",
                      "             double *restrict J, double *restrict ft) {",
+                     "  (void)tt; (void)x; (void)p; (void)f; (void)J; (void)ft;",
                      "  for (int l = 0; l < W; l++) {", *("    " + x for x in jl), "  }", "}"]
             splu = _sparse_lu(nx, {(i, j) for i, j, _ in entries}, sparse_lu_limit)
         except Exception:  # noqa: BLE001 - the printer refuses a derivative
@@ -809,22 +650,6 @@ def generate_model_code(eqs: StateEquations, *, lanes: int, jacobian: bool = Tru
             args = ", ".join(["double"] * SIMD_FUNCTIONS[f])
             src += ["#ifdef BGK_LIBMVEC", "#pragma omp declare simd notinbranch",
                     f"extern double {f}({args});", "#endif"]
-    src += _HELPERS.splitlines()
+    src += C_HELPERS.splitlines()
     src += body
     return ModelCode("\n".join(src) + "\n", nx, npar, ny, len(brk), symjac, funcs)
-
-
-_HELPERS = r"""
-#ifdef BGK_LIBMVEC
-#pragma omp declare simd notinbranch
-__attribute__((noinline)) static double bg_cos(double x) { return cos(x); }
-#else
-static inline double bg_cos(double x) { return cos(x); }
-#endif
-static inline double bg_max(double a, double b) { return a > b ? a : b; }
-static inline double bg_min(double a, double b) { return a < b ? a : b; }
-static inline double bg_sign(double a) { return a > 0.0 ? 1.0 : (a < 0.0 ? -1.0 : 0.0); }
-static inline double bg_heaviside(double a, double h0) {
-  return a > 0.0 ? 1.0 : (a < 0.0 ? 0.0 : h0);
-}
-"""
