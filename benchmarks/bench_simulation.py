@@ -42,7 +42,7 @@ import numpy as np
 import sympy
 from scipy.integrate import solve_ivp
 
-import bg_core.batch as batch_module
+import bg_core._batch_kernel as kernel_module
 from bg_core.batch import compile_batch, simulate_batch, stiffness_estimate
 from bg_core.causality import assign_causality
 from bg_core.equations import T, derive_state_equations
@@ -220,7 +220,7 @@ def run_case(case: Case, n: int, n_naive: int, n_ref: int, repeats: int) -> dict
     compile_batch(eqs, cache=False)
     cold = time.perf_counter() - t0
     compile_batch(eqs)  # make sure the disk cache holds it
-    batch_module._LOADED.clear()  # time a load from disk, not the in-process memo
+    kernel_module.LOADED_KERNELS.clear()  # time a load from disk, not the in-process memo
     t0 = time.perf_counter()
     kernel = compile_batch(eqs)
     cached = time.perf_counter() - t0

@@ -13,6 +13,7 @@ its neighbours can leak into it.
 from __future__ import annotations
 
 import math
+import shutil
 import textwrap
 import time
 import warnings
@@ -396,9 +397,9 @@ def test_disk_cache_is_hit_on_the_second_compile(tmp_path, monkeypatch):
     first = compile_batch(eqs)
     assert not first.cache_hit and Path(first.path).parent.parent == tmp_path
     # forget the kernels loaded in this process: the second compile must come from disk
-    import bg_core.batch as batch_module
+    import bg_core._batch_kernel as kernel_module
 
-    monkeypatch.setattr(batch_module, "_LOADED", {})
+    monkeypatch.setattr(kernel_module, "LOADED_KERNELS", {})
     t0 = time.perf_counter()
     second = compile_batch(eqs)
     assert second.cache_hit and second.path == first.path and second.key == first.key
@@ -593,3 +594,111 @@ def test_integer_times_give_the_same_run_as_floats():
     np.testing.assert_array_equal(a.x, b.x)
     with pytest.raises(SimulationError, match="must be numbers"):
         simulate_batch(k, None, "one")
+
+
+# ----------------------------------------------------------------------------------
+# Failing lanes beside good ones, typed errors, clean C
+# ----------------------------------------------------------------------------------
+
+
+def _reference_kernel_of(name: str) -> BatchKernel:
+    with pytest.warns(BondGraphWarning, match="falling back to the reference path"):
+        return compile_batch(eqs_of(name), compiler="no-such-compiler-bgp")
+
+
+@pytest.mark.parametrize(("backend", "method"), [
+    ("c", "dopri5"), ("c", "rodas4"), ("c", "auto"), ("reference", "auto"),
+    ("reference", "rodas4"),
+])  # (not reference + dopri5: RK45 has no step budget and would crawl at h ~ 1e-19 s)
+def test_absurd_parameter_fails_its_lane_only(backend, method):
+    """dc_motor with Ra = 1e19 in one lane: that lane either integrates or fails with a
+    status and a message (never an exception); the good lanes beside it are what they
+    are alone."""
+    k = kernel_of("dc_motor") if backend == "c" else _reference_kernel_of("dc_motor")
+    sets = [{"Ra": 1.5}, {"Ra": 1.0e19}, {"Ra": 2.0}]
+    res = simulate_batch(k, sets, 1.0, n_points=21, method=method)
+    # "auto" chooses one method for the whole batch (here rodas4 for the stiff lane)
+    alone = simulate_batch(k, [sets[0], sets[2]], 1.0, n_points=21,
+                           method=method if backend == "reference" else res.method)
+    assert res.backend == backend and len(res.message) == 3
+    np.testing.assert_array_equal(res.status[[0, 2]], [0, 0])
+    np.testing.assert_array_equal(res.x[[0, 2]], alone.x)
+    assert isinstance(res.message[1], str) and res.message[1]
+    if res.status[1] < 0:
+        assert not res.success[1]
+        assert res.message[1] != "the integration reached the end time"
+    one = res.scenario(1)  # a failed lane still gives a result object, with its reason
+    assert one.status == res.status[1] and one.message == res.message[1]
+
+
+def test_dopri5_reports_the_absurd_lane_as_failed():
+    res = simulate_batch(kernel_of("dc_motor"), [{"Ra": 1.5}, {"Ra": 1.0e19}], 1.0,
+                         n_points=11, method="dopri5")
+    assert res.status[0] == 0 and res.status[1] < 0
+    assert "t = 0 s" in res.message[1]
+
+
+def test_reference_solver_on_an_absurd_lane_reports_it():
+    """LSODA on Ra = 1e19: the lane fails with a status and a message."""
+    k = _reference_kernel_of("dc_motor")
+    res = simulate_batch(k, [{"Ra": 1.5}, {"Ra": 1.0e19}], 1.0, n_points=11, method="auto")
+    assert res.status[0] == 0 and res.status[1] < 0
+    assert "t = 0 s" in res.message[1]
+
+
+def test_reference_solver_errors_become_the_lanes_status(monkeypatch):
+    """An exception from the reference solver of one lane is that lane's status -6 and
+    message; the other lanes run."""
+    import bg_core._batch_reference as reference
+
+    real = reference.simulate
+
+    def flaky(nm, t_end, **kw):
+        if kw["params"]["Ra"] > 1e10:
+            raise ZeroDivisionError("float division by zero")
+        return real(nm, t_end, **kw)
+
+    monkeypatch.setattr(reference, "simulate", flaky)
+    k = _reference_kernel_of("dc_motor")
+    res = simulate_batch(k, [{"Ra": 1.5}, {"Ra": 1.0e19}, {"Ra": 2.0}], 1.0, n_points=11,
+                         changes=[(0.5, {"La": 0.012})])
+    np.testing.assert_array_equal(res.status, [0, -6, 0])
+    assert res.message[1] == ("the reference solver stopped at t = 0 s: ZeroDivisionError: "
+                              "float division by zero")
+    assert np.isnan(res.x[1]).all() and not np.isnan(res.x[[0, 2]]).any()
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"x0": {"p_L_a": "hot"}}, r"x0 of state 'p_L_a' must be a number, found 'hot'"),
+    ({"x0": "warm"}, r"x0 must be numbers"),
+    ({"t_eval": ["a", "b"]}, r"t_eval must be numbers"),
+    ({"n_points": 2.5}, r"n_points must be an integer of at least 1, found 2.5"),
+    ({"rtol": "tight"}, r"rtol must be a number, found 'tight'"),
+    ({"max_step": None}, r"max_step must be a number, found None"),
+    ({"max_steps": 0}, r"max_steps must be a positive integer, found 0"),
+])
+def test_bad_arguments_of_the_whole_call_are_simulation_errors(kwargs, match):
+    with pytest.raises(SimulationError, match=match) as info:
+        simulate_batch(kernel_of("dc_motor"), None, 1.0, **kwargs)
+    assert "\n" not in str(info.value)
+
+
+def test_compiler_flags_do_not_silence_warnings():
+    from bg_core import _batch_c
+
+    assert "-w" not in _batch_c.C_FLAGS
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")
+@pytest.mark.parametrize("name", ["dc_motor", "emu_traction"])
+def test_kernel_compiles_without_warnings(name):
+    """The driver and the generated code of shipped models compile silently with
+    -Wall -Wextra (the engine's own flags do not hide warnings)."""
+    from bg_core import _batch_c
+    from bg_core._batch_kernel import DEFAULT_LANES
+    from bg_core._codegen import generate_model_code
+
+    code = generate_model_code(eqs_of(name), lanes=DEFAULT_LANES)
+    said = _batch_c.compiler_diagnostics(code.source, "gcc", DEFAULT_LANES,
+                                         warnings=("-Wall", "-Wextra"))
+    assert said == ""
