@@ -702,3 +702,16 @@ def test_kernel_compiles_without_warnings(name):
     said = _batch_c.compiler_diagnostics(code.source, "gcc", DEFAULT_LANES,
                                          warnings=("-Wall", "-Wextra"))
     assert said == ""
+
+
+def test_kernel_memo_keeps_the_most_recently_used():
+    from bg_core._batch_kernel import KernelMemo
+
+    memo = KernelMemo(2)
+    memo[("a",)] = "ka"
+    memo[("b",)] = "kb"
+    assert memo[("a",)] == "ka"  # a is now the most recently used
+    memo[("c",)] = "kc"
+    assert ("b",) not in memo and ("a",) in memo and ("c",) in memo and len(memo) == 2
+    memo.clear()
+    assert len(memo) == 0
