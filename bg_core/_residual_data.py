@@ -176,6 +176,7 @@ def evaluate_residuals(
         Repair bad time columns and NaNs instead of failing: sort by time, drop duplicate
         times (keeping the first), interpolate NaN values over time, and resample to a
         uniform grid when derivatives are needed.  Every repair is reported in ``notes``.
+        Infinite values are never repaired.  (CLI: ``prognosis residuals --repair``.)
     extra : str
         ``"ignore"`` (default; reported in ``ignored``) or ``"error"`` for columns that no
         ARR uses.
@@ -185,7 +186,9 @@ def evaluate_residuals(
     Returns
     -------
     ResidualResult
-        Residuals over time, with what was assumed and repaired.
+        Residuals over time, with what was assumed and repaired; samples where a
+        residual is not finite although the data are (an overflow on extreme values)
+        are flagged in ``invalid`` and named in ``notes``.
 
     Raises
     ------
