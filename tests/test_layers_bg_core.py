@@ -35,9 +35,18 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("elements", ("bg_core.elements",)),
     ("graph", ("bg_core.graph",)),
     ("causality", ("bg_core.causality",)),
+    # state equations: the result type, its derivation from the bond graph, its views
+    ("equation types", ("bg_core._equation_types",)),
+    ("bond equations", ("bg_core._bond_equations", "bg_core._equation_views")),
     ("equations", ("bg_core.equations",)),
+    # C sources of the compiled engine (text only, no imports from bg_core)
+    ("c sources", ("bg_core._c_printer", "bg_core._c_driver_pack", "bg_core._c_driver_dopri5",
+                   "bg_core._c_driver_rodas4", "bg_core._c_driver_entry")),
     # simulation: the reference path, then the compiled campaign path on top of it
     ("simulate", ("bg_core.simulate", "bg_core._codegen", "bg_core._batch_c")),
+    ("batch parts", ("bg_core._batch_inputs", "bg_core._batch_result")),
+    ("batch kernels", ("bg_core._batch_kernel", "bg_core._batch_reference",
+                       "bg_core._batch_table")),
     ("batch", ("bg_core.batch", "bg_core.traction")),
     # diagnosis: operators <- relation model <- ranking <- structure <- diagnostic bond
     # graph <- ARRs <- FSM and sensor placement <- residual evaluation on data
@@ -49,6 +58,11 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("arr types", ("bg_core._arr_types",)),
     ("arr", ("bg_core.arr",)),
     ("fsm", ("bg_core.fsm", "bg_core.placement")),
+    # residual evaluation on data: evaluator <- data checks <- thresholds <- isolation
+    ("residual evaluator", ("bg_core._residual_evaluator",)),
+    ("residual data", ("bg_core._residual_data",)),
+    ("thresholds", ("bg_core._thresholds",)),
+    ("isolation", ("bg_core._isolation",)),
     ("residuals", ("bg_core.residuals",)),
     # pictures (matplotlib inside functions only): geometry <- rows <- layout <- drawing
     ("draw geometry", ("bg_core._draw_geometry", "bg_core._draw_canvas")),
