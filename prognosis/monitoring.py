@@ -68,7 +68,9 @@ class RecordResult:
     ignored_columns : tuple of str
         Record columns that are no signal of the model.
     frame : pandas.DataFrame
-        Time, residuals and one ``<ARR>_alarm`` column (0/1) per residual.
+        Time, residuals and one ``<ARR>_alarm`` column (0/1) per residual; where a
+        residual sample is not finite its alarm is missing (``pd.NA``) and an
+        ``<ARR>_invalid`` column says so.
     """
 
     model: str
@@ -302,8 +304,11 @@ def evaluate_record(
                                     else float(np.max(thr.values[:, j]))),
                       "alarms": int(coh.values[:, j].sum()), "first_alarm": first[n]}
     frame = res.to_frame()
-    for j, n in enumerate(res.names):
-        frame[f"{n}_alarm"] = coh.values[:, j].astype(int)
+    # An invalid (non-finite) residual sample is a missing alarm value, never a 0; the
+    # residual frame carries the <ARR>_invalid flags beside it.
+    alarms = coh.to_frame()
+    for n in res.names:
+        frame[f"{n}_alarm"] = alarms[n].array
     frame.attrs = {}
     segments = tuple({"t_start": a, "t_end": b, "pattern": list(iso.pattern),
                       "status": iso.status, "candidates": list(iso.candidates)}

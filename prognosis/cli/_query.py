@@ -154,8 +154,9 @@ def alarm_log_frame(net: Any, path: Path) -> tuple[Any, tuple[str, ...]]:
 
     A log holds id columns (:data:`ID_COLUMNS`) and one column per observed node.  The
     output of ``prognosis residuals --out`` is accepted as it is: its ``<ARR>_alarm``
-    columns become the residual nodes' evidence and the raw residual values beside them
-    are left out.
+    columns become the residual nodes' evidence (a missing value, as on an invalid
+    residual sample, leaves the node unobserved) and the raw residual values and their
+    ``<ARR>_invalid`` flags beside them are left out.
 
     Parameters
     ----------
@@ -198,7 +199,9 @@ def alarm_log_frame(net: Any, path: Path) -> tuple[Any, tuple[str, ...]]:
             if str(column).endswith(suffix) and base in nodes:
                 alias[column] = base
     if alias:
-        log = log.drop(columns=[c for c in alias.values() if c in log.columns])
+        flags = [c for c in log.columns
+                 if str(c).endswith("_invalid") and str(c)[: -len("_invalid")] in nodes]
+        log = log.drop(columns=[c for c in alias.values() if c in log.columns] + flags)
         log = log.rename(columns=alias)
     ids = tuple(c for c in log.columns if c in ID_COLUMNS and c not in nodes)
     return log, ids

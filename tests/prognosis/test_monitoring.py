@@ -113,3 +113,39 @@ def test_the_cli_renders_the_library_result(capsys, armature_fault, result, tmp_
         assert doc["summary"][name]["alarms"] == expected["summary"][name]["alarms"]
     assert doc["isolation"] == expected["isolation"]
     assert doc["threshold_method"] == "fixed" and doc["out"] is None
+
+
+def test_a_non_finite_residual_is_a_missing_alarm_never_a_zero(armature_fault, tmp_path):
+    """A 1e308 sensor sample (finite, so accepted) overflows the residuals near it: their
+    alarm is missing there, flagged in ``<ARR>_invalid``, and ``query --log`` leaves those
+    residual nodes unobserved instead of reading "no alarm"."""
+    record = armature_fault.copy()
+    k = len(record) // 2
+    record.loc[k, "i_a"] = 1e308  # the armature current sensor
+    out = evaluate_record(load_example("dc_motor"), record, thresholds=FIXED)
+    frame = out.frame
+    flags = [c for c in frame.columns if c.endswith("_invalid")]
+    assert flags, "the overflowed residual samples must be flagged"
+    for flag in flags:
+        name = flag[: -len("_invalid")]
+        bad = frame[flag].to_numpy() == 1
+        if bad.any():
+            assert frame[f"{name}_alarm"][bad].isna().all()
+            assert frame[f"{name}_alarm"][~bad].notna().all()
+    path = tmp_path / "res.parquet"
+    write_record_frame(out, path)
+    from prognosis.cli._query import alarm_log_frame
+    from prognosis.network import _demo_network
+
+    back = pd.read_parquet(path)
+    assert back[flags[0]].sum() > 0
+    # the query reader drops the flags of network nodes and keeps missing evidence missing
+    renamed = back.rename(columns={c: c.replace("ARR_j_a", "R1") for c in back.columns})
+    log, _ = alarm_log_frame(_demo_network(), _write(renamed, tmp_path / "log.parquet"))
+    assert "R1_invalid" not in log.columns
+    assert log["R1"].isna().sum() == int(back["ARR_j_a_invalid"].sum())
+
+
+def _write(frame, path):
+    frame.to_parquet(path)
+    return path
