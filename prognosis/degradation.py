@@ -1,4 +1,4 @@
-"""Degradation laws as values: parameter drift with operating time or distance, and their validation.
+"""Degradation laws as values: parameter drift with operating time or distance; validation.
 
 A degradation law says how a health parameter theta (a resistance, a friction coefficient,
 a wheel radius) drifts towards its functional limit, the failure threshold theta_f:
@@ -478,15 +478,18 @@ def parse_rate(raw: object, where: str) -> RateDistribution:
         if k not in raw:
             raise DegradationSpecError(f"{where}.{k}: missing (dist {dist!r} needs "
                                        f"{' and '.join(keys)})")
-    a, b = _finite(raw[keys[0]], f"{where}.{keys[0]}"), _finite(raw[keys[1]], f"{where}.{keys[1]}")
-    try:
-        if dist == "uniform":
-            return UniformRate(a, b)
-        if dist == "normal":
-            return NormalRate(a, b)
-        return LognormalRate(a, b)
-    except DegradationSpecError as err:
-        raise DegradationSpecError(f"{where}: {err}") from None
+    a = _finite(raw[keys[0]], f"{where}.{keys[0]}")
+    b = _finite(raw[keys[1]], f"{where}.{keys[1]}", low=None if dist == "uniform" else 0.0,
+                strict=dist == "lognormal")
+    if dist == "uniform":
+        if a > b:
+            raise DegradationSpecError(f"{where}: expected lo <= hi, found lo={a:g} > hi={b:g}")
+        return UniformRate(a, b)
+    if dist == "normal":
+        return NormalRate(a, b)
+    if a == 0.0:
+        raise DegradationSpecError(f"{where}.median: expected a non-zero number, found 0")
+    return LognormalRate(a, b)
 
 
 def parse_degradation(table: Mapping[str, Any], where: str) -> DegradationLaw:
@@ -517,10 +520,10 @@ def parse_degradation(table: Mapping[str, Any], where: str) -> DegradationLaw:
     ...                          "threshold": 0.25, "source": "assumption"}, "f.degradation")
     >>> law.law, law.rate.moments()[0]
     ('linear', 2e-06)
-    >>> parse_degradation({"law": "cubic"}, "f.degradation")
+    >>> parse_degradation({"law": "cubic"}, "f")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    prognosis.degradation.DegradationSpecError: f.degradation.law: expected one of linear, exponential, random-walk, found 'cubic'
+    prognosis.degradation.DegradationSpecError: f.law: expected one of ... found 'cubic'
 
     References
     ----------

@@ -16,7 +16,7 @@ from bg_core.exceptions import BondGraphError
 
 __all__ = ["main", "build_parser"]
 
-_MODULES = ("_model", "_diagnosis", "_query", "_campaign", "_prognosis")
+_MODULES = ("_model", "_diagnosis", "_query", "_campaign", "_prognosis", "_rul")
 
 
 class _ArgumentError(Exception):

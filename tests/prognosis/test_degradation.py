@@ -38,6 +38,7 @@ def test_parse_the_design_example():
     (2.5, FixedRate(2.5)),
     ([1, 2], UniformRate(1.0, 2.0)),
     ({"dist": "uniform", "lo": 1, "hi": 2}, UniformRate(1.0, 2.0)),
+    ({"dist": "uniform", "lo": -3, "hi": -1}, UniformRate(-3.0, -1.0)),
     ({"dist": "normal", "mean": 1e-3, "sd": 2e-4}, NormalRate(1e-3, 2e-4)),
     ({"dist": "lognormal", "median": -1e-3, "sigma": 0.3}, LognormalRate(-1e-3, 0.3)),
 ])
@@ -55,7 +56,8 @@ def test_random_walk_needs_diffusion_and_others_refuse_it():
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"law": "cubic"}, r"\.degradation\.law: expected one of linear, exponential, random-walk, found 'cubic'"),
+    ({"law": "cubic"},
+     r"\.degradation\.law: expected one of linear, exponential, random-walk, found 'cubic'"),
     ({"per": "week"}, r"\.degradation\.per: expected one of hour, day, km, found 'week'"),
     ({"threshold": "high"}, r"\.degradation\.threshold: expected a finite number, found 'high'"),
     ({"threshold": math.inf}, r"\.degradation\.threshold: expected a finite number"),
@@ -67,12 +69,19 @@ def test_random_walk_needs_diffusion_and_others_refuse_it():
     ({"rate": [1, 2, 3]}, r"\.degradation\.rate: expected \[lo, hi\], found 3 values"),
     ({"rate": [1, "a"]}, r"\.degradation\.rate\[1\]: expected a finite number, found 'a'"),
     ({"rate": "fast"}, r"\.degradation\.rate: expected a number, \[lo, hi\] or a table"),
-    ({"rate": {"dist": "gamma"}}, r"\.degradation\.rate\.dist: expected one of uniform, normal, lognormal, found 'gamma'"),
+    ({"rate": {"dist": "uniform", "lo": 2, "hi": 1}},
+     r"\.degradation\.rate: expected lo <= hi, found lo=2 > hi=1"),
+    ({"rate": {"dist": "gamma"}},
+     r"\.degradation\.rate\.dist: expected one of uniform, normal, lognormal, found 'gamma'"),
     ({"rate": {"dist": "normal", "mean": 1}}, r"\.degradation\.rate\.sd: missing"),
-    ({"rate": {"dist": "normal", "mean": 1, "sd": -1}}, r"\.degradation\.rate: rate sd: expected a number >= 0, found -1"),
-    ({"rate": {"dist": "normal", "mean": 1, "sd": 1, "lo": 0}}, r"\.degradation\.rate: unknown key 'lo' for dist 'normal'"),
-    ({"rate": {"dist": "lognormal", "median": 0, "sigma": 1}}, r"rate median: expected a non-zero number"),
-    ({"rate": {"dist": "lognormal", "median": 1, "sigma": 0}}, r"rate sigma: expected a number > 0"),
+    ({"rate": {"dist": "normal", "mean": 1, "sd": -1}},
+     r"\.degradation\.rate\.sd: expected a number >= 0, found -1"),
+    ({"rate": {"dist": "normal", "mean": 1, "sd": 1, "lo": 0}},
+     r"\.degradation\.rate: unknown key 'lo' for dist 'normal'"),
+    ({"rate": {"dist": "lognormal", "median": 0, "sigma": 1}},
+     r"\.degradation\.rate\.median: expected a non-zero number"),
+    ({"rate": {"dist": "lognormal", "median": 1, "sigma": 0}},
+     r"\.degradation\.rate\.sigma: expected a number > 0"),
 ])
 def test_errors_name_the_key(change, message):
     table = {**BASE, **change}
