@@ -81,7 +81,7 @@ __all__ = [
     "parse_rate",
     "resolve_direction",
     "degradation_paths",
-    "convert_per",
+    "time_to_threshold",
 ]
 
 #: The supported laws.
@@ -91,7 +91,6 @@ UNITS = ("hour", "day", "km")
 
 _KEYS = ("law", "rate", "per", "threshold", "source", "direction", "diffusion")
 _DIRECTIONS = ("rising", "falling")
-_HOURS = {"hour": 1.0, "day": 24.0}
 
 
 class DegradationSpecError(CatalogueError):
@@ -144,20 +143,7 @@ class FixedRate:
         return float(self.value), 0.0
 
     def sample(self, size: int | tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
-        """Draw rates.
-
-        Parameters
-        ----------
-        size : int or tuple of int
-            Shape of the draw.
-        rng : numpy.random.Generator
-            Source of randomness (unused: the rate is fixed).
-
-        Returns
-        -------
-        numpy.ndarray
-            ``size`` copies of the rate.
-        """
+        """Draw rates of shape ``size`` with the generator ``rng``."""
         return np.full(size, float(self.value))
 
 
@@ -199,20 +185,7 @@ class UniformRate:
         return 0.5 * (self.lo + self.hi), (self.hi - self.lo) / math.sqrt(12.0)
 
     def sample(self, size: int | tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
-        """Draw rates.
-
-        Parameters
-        ----------
-        size : int or tuple of int
-            Shape of the draw.
-        rng : numpy.random.Generator
-            Source of randomness.
-
-        Returns
-        -------
-        numpy.ndarray
-            The rates.
-        """
+        """Draw rates of shape ``size`` with the generator ``rng``."""
         return rng.uniform(self.lo, self.hi, size)
 
 
@@ -256,20 +229,7 @@ class NormalRate:
         return float(self.mean), float(self.sd)
 
     def sample(self, size: int | tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
-        """Draw rates.
-
-        Parameters
-        ----------
-        size : int or tuple of int
-            Shape of the draw.
-        rng : numpy.random.Generator
-            Source of randomness.
-
-        Returns
-        -------
-        numpy.ndarray
-            The rates.
-        """
+        """Draw rates of shape ``size`` with the generator ``rng``."""
         return rng.normal(self.mean, self.sd, size)
 
 
@@ -315,20 +275,7 @@ class LognormalRate:
                 abs(float(self.median)) * math.sqrt((math.exp(s2) - 1.0) * math.exp(s2)))
 
     def sample(self, size: int | tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
-        """Draw rates.
-
-        Parameters
-        ----------
-        size : int or tuple of int
-            Shape of the draw.
-        rng : numpy.random.Generator
-            Source of randomness.
-
-        Returns
-        -------
-        numpy.ndarray
-            The rates.
-        """
+        """Draw rates of shape ``size`` with the generator ``rng``."""
         m = float(self.median)
         return math.copysign(1.0, m) * rng.lognormal(math.log(abs(m)), self.sigma, size)
 
@@ -660,51 +607,72 @@ def degradation_paths(law: DegradationLaw, theta0: float | np.ndarray, t: np.nda
     return th0[..., None] + a[..., None] * dt + walk
 
 
-def convert_per(law: DegradationLaw, per: Literal["hour", "day"]) -> DegradationLaw:
-    """The same law with its rate per another unit of time (hours and days only).
+def _sign(direction: str | np.ndarray) -> np.ndarray:
+    d = np.asarray(direction)
+    return np.where(d == "falling", -1.0, 1.0)
+
+
+def time_to_threshold(law: DegradationLaw, theta: np.ndarray, rate: np.ndarray,
+                      direction: str | np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Time for each sample ``(theta, rate)`` to reach the law's threshold.
 
     Parameters
     ----------
     law : DegradationLaw
-        A law per hour or per day.
-    per : {"hour", "day"}
-        The new unit.
+        The law (its threshold and, for the random walk, its diffusion).
+    theta, rate : numpy.ndarray
+        Current theta and rate of each sample (broadcast together).
+    direction : str or numpy.ndarray
+        ``"rising"`` or ``"falling"``, broadcast against the leading axes (shape ``(B, 1)``
+        for one direction per component).
+    rng : numpy.random.Generator
+        For the random walk's first-passage draws.
 
     Returns
     -------
-    DegradationLaw
-        The rate (and diffusion) rescaled.
-
-    Raises
-    ------
-    DegradationSpecError
-        If either unit is ``"km"`` (distance and time do not convert without a duty
-        cycle).
+    numpy.ndarray
+        Times >= 0, ``inf`` where the path never reaches the threshold, 0 where it is
+        already at or beyond it.
 
     Examples
     --------
-    >>> law = DegradationLaw("linear", FixedRate(1.0), "hour", 5.0, "assumption")
-    >>> convert_per(law, "day").rate
-    FixedRate(value=24.0)
+    >>> law = DegradationLaw("linear", FixedRate(2.0), "hour", 10.0, "assumption")
+    >>> time_to_threshold(law, np.array([4.0, 12.0]), np.array([2.0, 2.0]), "rising",
+    ...                   np.random.default_rng(0)).tolist()
+    [3.0, 0.0]
 
     References
     ----------
-    .. [1] Sikorska, Hodkiewicz, Ma, "Prognostic modelling options for remaining useful
-       life estimation by industry", MSSP 25(5) (2011), doi:10.1016/j.ymssp.2010.11.018.
+    .. [1] Chhikara, Folks, *The Inverse Gaussian Distribution*, Marcel Dekker 1989.
+    .. [2] Jha, Dauphin-Tanguy, Ould-Bouamama, MSSP 75 (2016),
+       doi:10.1016/j.ymssp.2016.01.010.
     """
-    if law.per not in _HOURS or per not in _HOURS:
-        raise DegradationSpecError(f"per: cannot convert a rate per {law.per} to per {per} "
-                                   f"(time and distance need a duty cycle)")
-    k = _HOURS[per] / _HOURS[law.per]
-    r = law.rate
-    new: RateDistribution
-    if isinstance(r, FixedRate):
-        new = FixedRate(r.value * k)
-    elif isinstance(r, UniformRate):
-        new = UniformRate(r.lo * k, r.hi * k)
-    elif isinstance(r, NormalRate):
-        new = NormalRate(r.mean * k, r.sd * k)
-    else:
-        new = LognormalRate(r.median * k, r.sigma)
-    return DegradationLaw(law.law, new, per, law.threshold, law.source, law.direction,
-                          law.diffusion * math.sqrt(k))
+    s = _sign(direction)
+    theta, rate = np.broadcast_arrays(np.asarray(theta, float), np.asarray(rate, float))
+    d = s * (law.threshold - theta)          # distance still to go
+    out = np.full(theta.shape, np.inf)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if law.law == "exponential":
+            tau = np.log(law.threshold / theta) / rate
+            ok = np.isfinite(tau) & (tau > 0)
+            out[ok] = tau[ok]
+        elif law.law == "linear" or law.diffusion == 0.0:
+            a = s * rate
+            ok = a > 0
+            out = np.where(ok, d / np.where(ok, a, 1.0), np.inf)
+        else:
+            a = np.broadcast_to(s * rate, d.shape)
+            go = d > 0
+            D2 = law.diffusion**2
+            pos = go & (a > 0)
+            out[pos] = rng.wald(d[pos] / a[pos], d[pos] ** 2 / D2)
+            zero = go & (a == 0)
+            z = rng.standard_normal(int(zero.sum()))
+            out[zero] = d[zero] ** 2 / (D2 * np.maximum(z * z, 1e-300))
+            neg = go & (a < 0)
+            hit = rng.random(int(neg.sum())) < np.exp(-2.0 * np.abs(a[neg]) * d[neg] / D2)
+            tn = np.full(hit.size, np.inf)
+            dn, an = d[neg][hit], np.abs(a[neg][hit])
+            tn[hit] = rng.wald(dn / an, dn**2 / D2)
+            out[neg] = tn
+    return np.where(d <= 0, 0.0, out)

@@ -9,23 +9,18 @@ and a :class:`~prognosis.degradation.DegradationLaw`, two filters estimate the j
   noise ``D**2 dt`` on theta.
 - :func:`particle_filter`, a bootstrap filter for any law and rate distribution, numpy
   vectorised over a leading batch axis (many components at once): systematic resampling
-  when the effective sample size falls below half the particles, followed by the kernel
-  move of Liu and West (shrinkage towards the
-  cloud's mean plus Gaussian jitter with the cloud's covariance, which keeps its first two
-  moments) so that the constant rate does not collapse onto a few particles.
+  when the effective sample size falls below half the particles, then the kernel move of
+  Liu and West (shrink to the cloud's mean, jitter with its covariance: the first two
+  moments kept) so that the constant rate does not collapse onto a few particles.
 
-The state is then carried to the threshold in closed form (:func:`time_to_threshold`):
-linear and exponential paths by their inverse, the random walk by its exact first-passage
-law (inverse Gaussian; with negative drift it crosses with probability
-``exp(-2 |a| d / D**2)``).  The result is a :class:`RULDistribution` of samples counted
-from the last estimate's time, in its unit; ``inf`` means the sample never fails.  A sample
-whose theta is already at or beyond the threshold has RUL 0.
+The state goes to the threshold in closed form (:func:`~prognosis.degradation.time_to_threshold`),
+giving a :class:`RULDistribution` of samples counted from the last estimate's time, in its
+unit; ``inf``: never fails; RUL 0: theta already at or beyond the threshold.
 
 References
 ----------
 .. [1] N.J. Gordon, D.J. Salmond, A.F.M. Smith, "Novel approach to nonlinear/non-Gaussian
-   Bayesian state estimation", IEE Proceedings F 140(2) (1993) 107-113,
-   doi:10.1049/ip-f-2.1993.0015.
+   Bayesian state estimation", IEE Proc. F 140(2) (1993) 107-113, doi:10.1049/ip-f-2.1993.0015.
 .. [2] G. Kitagawa, "Monte Carlo filter and smoother for non-Gaussian nonlinear state space
    models", J. Computational and Graphical Statistics 5(1) (1996) 1-25,
    doi:10.1080/10618600.1996.10474692 (systematic resampling).
@@ -37,10 +32,7 @@ References
    221-246, doi:10.1177/0142331208092026.
 .. [5] M.S. Jha, G. Dauphin-Tanguy, B. Ould-Bouamama, "Particle filter based hybrid
    prognostics for health monitoring of uncertain systems in bond graph framework",
-   Mechanical Systems and Signal Processing 75 (2016) 301-329,
-   doi:10.1016/j.ymssp.2016.01.010.
-.. [6] R.S. Chhikara, J.L. Folks, *The Inverse Gaussian Distribution*, Marcel Dekker 1989
-   (first passage of Brownian motion with drift).
+   Mechanical Systems and Signal Processing 75 (2016) 301-329, doi:10.1016/j.ymssp.2016.01.010.
 """
 
 from __future__ import annotations
@@ -51,13 +43,14 @@ from typing import Literal
 
 import numpy as np
 
+from bg_core.fileio import readonly
 from prognosis.degradation import (
-    LAWS,
     DegradationLaw,
     FixedRate,
     NormalRate,
     RateDistribution,
     resolve_direction,
+    time_to_threshold,
 )
 from prognosis.exceptions import PrognosisError
 
@@ -67,14 +60,11 @@ __all__ = [
     "KalmanState",
     "ParticleCloud",
     "check_estimates",
-    "time_to_threshold",
     "kalman_filter",
     "rul_from_kalman",
-    "init_particles",
     "particle_step",
     "particle_filter",
     "rul_from_particles",
-    "prior_rul",
     "estimate_rul",
     "rul_from_estimates",
 ]
@@ -83,12 +73,6 @@ __all__ = [
 
 class RULInputError(PrognosisError, ValueError):
     """Health estimates or RUL options are unusable; the message names the column or option."""
-
-
-def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a, dtype=float)
-    a.flags.writeable = False
-    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,24 +87,22 @@ class RULDistribution:
     t_last : float
         Time of the last health estimate: the RUL counts from it, in its unit.
     method : str
-        How it was obtained (``"kalman"``, ``"particle"``, ``"prior"``, ``"crossed"``).
+        How it was obtained (``"kalman"``, ``"particle"``, ``"crossed"``).
 
     Notes
     -----
-    Quantiles are sample quantiles of the inverted empirical distribution function (numpy's
-    ``inverted_cdf``), so that ``p_fail(quantile(q)) >= q`` and infinite samples are
-    handled; the mean is ``inf`` when any sample is.
+    Quantiles invert the empirical distribution function (numpy's ``inverted_cdf``): then
+    ``p_fail(quantile(q)) >= q`` and infinite samples work; the mean is ``inf`` if any is.
 
     Examples
     --------
-    >>> d = RULDistribution(np.array([1.0, 2.0, 3.0, 4.0]), 10.0, "prior")
+    >>> d = RULDistribution(np.array([1.0, 2.0, 3.0, 4.0]), 10.0)
     >>> d.median(), d.p_fail(2.5)
     (2.0, 0.5)
 
     References
     ----------
-    .. [1] Orchard, Vachtsevanos, "A particle-filtering approach for on-line fault
-       diagnosis and failure prognosis", Trans. Inst. Meas. Control 31 (2009),
+    .. [1] Orchard, Vachtsevanos, Trans. Inst. Meas. Control 31 (2009),
        doi:10.1177/0142331208092026.
     """
 
@@ -136,25 +118,14 @@ class RULDistribution:
         if np.isnan(s).any() or (s < 0).any():
             raise RULInputError("samples: expected RUL values >= 0 (inf allowed), found "
                                 "NaN or a negative value")
-        object.__setattr__(self, "samples", _ro(s.copy() if s is self.samples else s))
+        object.__setattr__(self, "samples", readonly(s, float))
 
     def mean(self) -> float | np.ndarray:
         """The mean RUL (``inf`` if any sample never fails), per component for a batch."""
         return _out(self.samples.mean(axis=-1))
 
     def quantile(self, q: float | np.ndarray) -> float | np.ndarray:
-        """Sample quantiles of the RUL.
-
-        Parameters
-        ----------
-        q : float or numpy.ndarray
-            Probabilities in [0, 1].
-
-        Returns
-        -------
-        float or numpy.ndarray
-            Shape ``q.shape`` (batch axis first for a batch).
-        """
+        """Sample quantiles of the RUL at probabilities ``q`` (batch axis first)."""
         qa = np.asarray(q, dtype=float)
         r = np.quantile(self.samples, qa, axis=-1, method="inverted_cdf")
         return _out(np.moveaxis(r, 0, -1) if qa.ndim and self.samples.ndim == 2 else r)
@@ -164,40 +135,13 @@ class RULDistribution:
         return self.quantile(0.5)
 
     def interval(self, level: float = 0.9) -> tuple[float | np.ndarray, float | np.ndarray]:
-        """The central interval of the RUL at ``level``.
-
-        Parameters
-        ----------
-        level : float
-            Probability in (0, 1) (default 0.9: the 5 % and 95 % quantiles).
-
-        Returns
-        -------
-        tuple
-            ``(lo, hi)``.
-
-        Raises
-        ------
-        RULInputError
-            If ``level`` is not in (0, 1).
-        """
+        """``(lo, hi)``: the central interval of probability ``level`` in (0, 1)."""
         if not 0.0 < level < 1.0:
             raise RULInputError(f"interval: expected a level in (0, 1), found {level!r}")
         return self.quantile(0.5 * (1 - level)), self.quantile(0.5 * (1 + level))
 
     def p_fail(self, within: float | np.ndarray) -> float | np.ndarray:
-        """Probability of failure within ``within`` of the last estimate, P(RUL <= T).
-
-        Parameters
-        ----------
-        within : float or numpy.ndarray
-            Horizons T, in the estimates' time unit.
-
-        Returns
-        -------
-        float or numpy.ndarray
-            Shape ``within.shape`` (batch axis first for a batch).
-        """
+        """P(RUL <= T) for horizons T = ``within`` in the estimates' unit (batch axis first)."""
         T = np.asarray(within, dtype=float)
         s = self.samples
         if s.ndim == 1:
@@ -219,15 +163,12 @@ class KalmanState:
     ----------
     t : float
         Time of the estimate.
-    mean : numpy.ndarray
-        ``[theta, rate]``.
-    cov : numpy.ndarray
-        Their 2 x 2 covariance.
+    mean, cov : numpy.ndarray
+        ``[theta, rate]`` and their 2 x 2 covariance.
 
     References
     ----------
-    .. [1] R.E. Kalman, "A new approach to linear filtering and prediction problems",
-       J. Basic Engineering 82(1) (1960) 35-45, doi:10.1115/1.3662552.
+    .. [1] R.E. Kalman, J. Basic Engineering 82(1) (1960) 35-45, doi:10.1115/1.3662552.
     """
 
     t: float
@@ -235,8 +176,8 @@ class KalmanState:
     cov: np.ndarray
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "mean", _ro(np.array(self.mean, dtype=float)))
-        object.__setattr__(self, "cov", _ro(np.array(self.cov, dtype=float)))
+        object.__setattr__(self, "mean", readonly(self.mean, float))
+        object.__setattr__(self, "cov", readonly(self.cov, float))
 
 
 @dataclass(frozen=True, eq=False)
@@ -254,8 +195,7 @@ class ParticleCloud:
 
     References
     ----------
-    .. [1] Gordon, Salmond, Smith, "Novel approach to nonlinear/non-Gaussian Bayesian state
-       estimation", IEE Proc. F 140(2) (1993), doi:10.1049/ip-f-2.1993.0015.
+    .. [1] Gordon, Salmond, Smith, IEE Proc. F 140(2) (1993), doi:10.1049/ip-f-2.1993.0015.
     """
 
     t: float
@@ -294,8 +234,7 @@ def check_estimates(t: object, value: object, sigma: object = None, *,
 
     References
     ----------
-    .. [1] Saxena, Celaya, Saha, Saha, Goebel, "Metrics for offline evaluation of
-       prognostic performance", IJPHM 1(1) (2010), doi:10.36001/ijphm.2010.v1i1.1336.
+    .. [1] Saxena et al., IJPHM 1(1) (2010), doi:10.36001/ijphm.2010.v1i1.1336.
     """
     try:
         ta = np.asarray(t, dtype=float)
@@ -331,77 +270,6 @@ def check_estimates(t: object, value: object, sigma: object = None, *,
     return ta, va, sa
 
 
-def _sign(direction: str | np.ndarray) -> np.ndarray:
-    d = np.asarray(direction)
-    return np.where(d == "falling", -1.0, 1.0)
-
-
-def time_to_threshold(law: DegradationLaw, theta: np.ndarray, rate: np.ndarray,
-                      direction: str | np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Time for each sample ``(theta, rate)`` to reach the law's threshold.
-
-    Parameters
-    ----------
-    law : DegradationLaw
-        The law (its threshold and, for the random walk, its diffusion).
-    theta, rate : numpy.ndarray
-        Current theta and rate of each sample (broadcast together).
-    direction : str or numpy.ndarray
-        ``"rising"`` or ``"falling"``, broadcast against the leading axes (shape ``(B, 1)``
-        for one direction per component).
-    rng : numpy.random.Generator
-        For the random walk's first-passage draws.
-
-    Returns
-    -------
-    numpy.ndarray
-        Times >= 0, ``inf`` where the path never reaches the threshold, 0 where it is
-        already at or beyond it.
-
-    Examples
-    --------
-    >>> law = DegradationLaw("linear", FixedRate(2.0), "hour", 10.0, "assumption")
-    >>> time_to_threshold(law, np.array([4.0, 12.0]), np.array([2.0, 2.0]), "rising",
-    ...                   np.random.default_rng(0)).tolist()
-    [3.0, 0.0]
-
-    References
-    ----------
-    .. [1] Chhikara, Folks, *The Inverse Gaussian Distribution*, Marcel Dekker 1989.
-    .. [2] Jha, Dauphin-Tanguy, Ould-Bouamama, MSSP 75 (2016),
-       doi:10.1016/j.ymssp.2016.01.010.
-    """
-    s = _sign(direction)
-    theta, rate = np.broadcast_arrays(np.asarray(theta, float), np.asarray(rate, float))
-    d = s * (law.threshold - theta)          # distance still to go
-    out = np.full(theta.shape, np.inf)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        if law.law == "exponential":
-            tau = np.log(law.threshold / theta) / rate
-            ok = np.isfinite(tau) & (tau > 0)
-            out[ok] = tau[ok]
-        elif law.law == "linear" or law.diffusion == 0.0:
-            a = s * rate
-            ok = a > 0
-            out = np.where(ok, d / np.where(ok, a, 1.0), np.inf)
-        else:
-            a = np.broadcast_to(s * rate, d.shape)
-            go = d > 0
-            D2 = law.diffusion**2
-            pos = go & (a > 0)
-            out[pos] = rng.wald(d[pos] / a[pos], d[pos] ** 2 / D2)
-            zero = go & (a == 0)
-            z = rng.standard_normal(int(zero.sum()))
-            out[zero] = d[zero] ** 2 / (D2 * np.maximum(z * z, 1e-300))
-            neg = go & (a < 0)
-            hit = rng.random(int(neg.sum())) < np.exp(-2.0 * np.abs(a[neg]) * d[neg] / D2)
-            tn = np.full(hit.size, np.inf)
-            dn, an = d[neg][hit], np.abs(a[neg][hit])
-            tn[hit] = rng.wald(dn / an, dn**2 / D2)
-            out[neg] = tn
-    return np.where(d <= 0, 0.0, out)
-
-
 def kalman_filter(t: object, value: object, sigma: object, law: DegradationLaw,
                   *, theta0_sd: float | None = None) -> KalmanState:
     """Kalman filter on ``[theta, rate]`` for a linear-Gaussian law.
@@ -416,7 +284,7 @@ def kalman_filter(t: object, value: object, sigma: object, law: DegradationLaw,
     law : DegradationLaw
         A linear or random-walk law with a fixed or normal rate.
     theta0_sd : float, optional
-        Prior standard deviation of theta at ``t[0]``.
+        Prior standard deviation of theta at ``t[0]`` (default ``sigma[0]``).
 
     Returns
     -------
@@ -430,8 +298,7 @@ def kalman_filter(t: object, value: object, sigma: object, law: DegradationLaw,
 
     References
     ----------
-    .. [1] Kalman, "A new approach to linear filtering and prediction problems",
-       J. Basic Eng. 82(1) (1960), doi:10.1115/1.3662552.
+    .. [1] Kalman, J. Basic Eng. 82(1) (1960) 35-45, doi:10.1115/1.3662552.
     """
     if not law.is_linear_gaussian():
         raise RULInputError(f"filter kalman: law {law.law!r} with a "
@@ -447,16 +314,14 @@ def kalman_filter(t: object, value: object, sigma: object, law: DegradationLaw,
     m = np.array([va[0], mu])
     P = np.diag([(theta0_sd if theta0_sd is not None else sa[0]) ** 2, sd**2])
     D2 = law.diffusion**2
-    H = np.array([1.0, 0.0])
     for k in range(1, ta.size):
         dt = ta[k] - ta[k - 1]
         F = np.array([[1.0, dt], [0.0, 1.0]])
         m = F @ m
         P = F @ P @ F.T + np.diag([D2 * dt, 0.0])
-        S = P[0, 0] + sa[k] ** 2
-        K = P[:, 0] / S
+        K = P[:, 0] / (P[0, 0] + sa[k] ** 2)
         m = m + K * (va[k] - m[0])
-        IKH = np.eye(2) - np.outer(K, H)
+        IKH = np.eye(2) - np.outer(K, [1.0, 0.0])
         P = IKH @ P @ IKH.T + np.outer(K, K) * sa[k] ** 2     # Joseph form
     return KalmanState(float(ta[-1]), m, 0.5 * (P + P.T))
 
@@ -468,16 +333,12 @@ def rul_from_kalman(state: KalmanState, law: DegradationLaw,
 
     Parameters
     ----------
-    state : KalmanState
-        The estimate.
-    law : DegradationLaw
-        The law.
+    state, law : KalmanState, DegradationLaw
+        The estimate and the law.
     direction : {"rising", "falling"}
         Side the threshold is approached from.
-    n_samples : int
-        Number of samples of the Gaussian estimate.
-    seed : int or numpy.random.Generator
-        Randomness.
+    n_samples, seed : int
+        Samples of the Gaussian estimate; randomness (or a generator).
 
     Returns
     -------
@@ -486,8 +347,7 @@ def rul_from_kalman(state: KalmanState, law: DegradationLaw,
 
     References
     ----------
-    .. [1] Kalman, "A new approach to linear filtering and prediction problems",
-       J. Basic Eng. 82(1) (1960), doi:10.1115/1.3662552.
+    .. [1] Kalman, J. Basic Eng. 82(1) (1960) 35-45, doi:10.1115/1.3662552.
     """
     rng = np.random.default_rng(seed)
     x = rng.multivariate_normal(state.mean, state.cov, size=int(n_samples), method="eigh")
@@ -495,38 +355,13 @@ def rul_from_kalman(state: KalmanState, law: DegradationLaw,
     return RULDistribution(rul, state.t, "kalman")
 
 
-def init_particles(law: DegradationLaw, t0: float, theta0: np.ndarray, theta0_sd: np.ndarray,
-                   n_particles: int, rng: np.random.Generator) -> ParticleCloud:
-    """The initial cloud: ``theta ~ N(theta0, theta0_sd**2)``, rate from the law.
-
-    Parameters
-    ----------
-    law : DegradationLaw
-        The law (its rate distribution).
-    t0 : float
-        Time of the cloud.
-    theta0, theta0_sd : numpy.ndarray
-        Per component, shape ``(B,)``.
-    n_particles : int
-        Particles per component.
-    rng : numpy.random.Generator
-        Randomness.
-
-    Returns
-    -------
-    ParticleCloud
-        Shape ``(B, n_particles)``.
-
-    References
-    ----------
-    .. [1] Gordon, Salmond, Smith, IEE Proc. F 140(2) (1993), doi:10.1049/ip-f-2.1993.0015.
-    """
-    th0 = np.atleast_1d(np.asarray(theta0, float))[:, None]
-    sd0 = np.atleast_1d(np.asarray(theta0_sd, float))[:, None]
-    shape = (th0.shape[0], int(n_particles))
-    theta = th0 + sd0 * rng.standard_normal(shape)
-    return ParticleCloud(float(t0), theta, law.rate.sample(shape, rng),
-                         np.full(shape, 1.0 / shape[1]))
+def _init_particles(law: DegradationLaw, t0: float, theta0: np.ndarray,
+                    theta0_sd: np.ndarray, n: int, rng: np.random.Generator) -> ParticleCloud:
+    """The initial cloud: ``theta ~ N(theta0, theta0_sd**2)`` per component, rate from the law."""
+    th0, sd0 = np.asarray(theta0, float)[:, None], np.asarray(theta0_sd, float)[:, None]
+    shape = (th0.shape[0], int(n))
+    return ParticleCloud(float(t0), th0 + sd0 * rng.standard_normal(shape),
+                         law.rate.sample(shape, rng), np.full(shape, 1.0 / shape[1]))
 
 
 def particle_step(cloud: ParticleCloud, law: DegradationLaw, t: float, value: np.ndarray,
@@ -539,20 +374,16 @@ def particle_step(cloud: ParticleCloud, law: DegradationLaw, t: float, value: np
 
     Parameters
     ----------
-    cloud : ParticleCloud
-        The cloud before, shape ``(B, N)``.
-    law : DegradationLaw
-        The law.
-    t : float
-        Time of the new estimates, after ``cloud.t``.
-    value, sigma : numpy.ndarray
-        One estimate and its standard deviation per component, shape ``(B,)``.
+    cloud, law : ParticleCloud, DegradationLaw
+        The cloud before (shape ``(B, N)``) and the law.
+    t, value, sigma : float, numpy.ndarray, numpy.ndarray
+        Time of the new estimates (after ``cloud.t``), one estimate and its standard
+        deviation per component (shape ``(B,)``).
     rng : numpy.random.Generator
         Randomness.
-    discount : float
-        Liu-West discount factor delta in (0, 1]; 1 switches the kernel move off.
-    ess_fraction : float
-        Resampling trigger in [0, 1]; 1 resamples at every update.
+    discount, ess_fraction : float
+        Liu-West discount delta in (0, 1] (1: no move); resampling trigger in [0, 1] (1:
+        at every update).
 
     Returns
     -------
@@ -635,10 +466,9 @@ def particle_filter(t: object, value: object, sigma: object, law: DegradationLaw
 
     Parameters
     ----------
-    t : array_like
-        Times, shape ``(K,)``, shared by the components.
-    value, sigma : array_like
-        Estimates and their standard deviations, shape ``(K,)`` or ``(B, K)``.
+    t, value, sigma : array_like
+        Times, shape ``(K,)``, shared by the components; estimates and their standard
+        deviations, shape ``(K,)`` or ``(B, K)``.
     law : DegradationLaw
         The law.
     n_particles : int
@@ -647,10 +477,8 @@ def particle_filter(t: object, value: object, sigma: object, law: DegradationLaw
         Randomness.
     theta0_sd : float, optional
         Prior standard deviation of theta at ``t[0]`` (default ``sigma[..., 0]``).
-    discount : float
-        Liu-West discount factor.
-    ess_fraction : float
-        Resampling trigger (see :func:`particle_step`).
+    discount, ess_fraction : float
+        As in :func:`particle_step`.
 
     Returns
     -------
@@ -676,7 +504,7 @@ def particle_filter(t: object, value: object, sigma: object, law: DegradationLaw
     va, sa = np.atleast_2d(va), np.atleast_2d(sa)
     rng = np.random.default_rng(seed)
     sd0 = sa[:, 0] if theta0_sd is None else np.full(va.shape[0], float(theta0_sd))
-    cloud = init_particles(law, ta[0], va[:, 0], sd0, n_particles, rng)
+    cloud = _init_particles(law, ta[0], va[:, 0], sd0, n_particles, rng)
     for k in range(1, ta.size):
         cloud = particle_step(cloud, law, ta[k], va[:, k], sa[:, k], rng, discount=discount,
                               ess_fraction=ess_fraction)
@@ -690,10 +518,8 @@ def rul_from_particles(cloud: ParticleCloud, law: DegradationLaw,
 
     Parameters
     ----------
-    cloud : ParticleCloud
-        Shape ``(B, N)``.
-    law : DegradationLaw
-        The law.
+    cloud, law : ParticleCloud, DegradationLaw
+        The cloud (shape ``(B, N)``) and the law.
     direction : str or numpy.ndarray
         ``"rising"``/``"falling"``, or one per component, shape ``(B,)``.
     rng : numpy.random.Generator or int
@@ -706,8 +532,7 @@ def rul_from_particles(cloud: ParticleCloud, law: DegradationLaw,
 
     References
     ----------
-    .. [1] Jha, Dauphin-Tanguy, Ould-Bouamama, MSSP 75 (2016),
-       doi:10.1016/j.ymssp.2016.01.010.
+    .. [1] Jha et al., MSSP 75 (2016), doi:10.1016/j.ymssp.2016.01.010.
     """
     gen = np.random.default_rng(rng)
     theta, rate = cloud.theta, cloud.rate
@@ -717,46 +542,6 @@ def rul_from_particles(cloud: ParticleCloud, law: DegradationLaw,
     d = d.reshape(-1, 1) if d.ndim else d
     r = time_to_threshold(law, theta, rate, d, gen)
     return RULDistribution(r[0] if r.shape[0] == 1 else r, cloud.t, "particle")
-
-
-def prior_rul(law: DegradationLaw, theta: float, t: float = 0.0, *, n_samples: int = 20000,
-              seed: int = 0) -> RULDistribution:
-    """RUL from a known theta and the law's rate distribution alone (no estimates).
-
-    Parameters
-    ----------
-    law : DegradationLaw
-        The law.
-    theta : float
-        theta now, known exactly.
-    t : float
-        The time now.
-    n_samples : int
-        Samples of the rate.
-    seed : int
-        Randomness.
-
-    Returns
-    -------
-    RULDistribution
-        For a linear law with rate N(mu, s^2), the median is (theta_f - theta) / mu.
-
-    Examples
-    --------
-    >>> law = DegradationLaw("linear", NormalRate(2.0, 0.1), "hour", 10.0, "assumption")
-    >>> round(prior_rul(law, 4.0).median(), 2)
-    3.0
-
-    References
-    ----------
-    .. [1] Jha, Dauphin-Tanguy, Ould-Bouamama, MSSP 75 (2016),
-       doi:10.1016/j.ymssp.2016.01.010.
-    """
-    rng = np.random.default_rng(seed)
-    rate = law.rate.sample(int(n_samples), rng)
-    r = time_to_threshold(law, np.full(rate.shape, float(theta)), rate,
-                          resolve_direction(law, theta), rng)
-    return RULDistribution(r, float(t), "prior")
 
 
 def estimate_rul(t: object, value: object, sigma: object, law: DegradationLaw, *,
@@ -773,10 +558,8 @@ def estimate_rul(t: object, value: object, sigma: object, law: DegradationLaw, *
         way failure lies.
     method : {"auto", "kalman", "particle"}
         ``auto`` takes the Kalman filter where the law is linear-Gaussian.
-    n_particles : int
-        Particles (or Kalman samples).
-    seed : int
-        Randomness.
+    n_particles, seed : int
+        Particles (or Kalman samples); randomness.
 
     Returns
     -------
@@ -834,26 +617,16 @@ def rul_from_estimates(t: object, value: object, sigma: object, law: str, thresh
 
     Parameters
     ----------
-    t, value : array_like
-        The estimates.
-    sigma : array_like or None
-        Their standard deviations.
-    law : {"linear", "exponential", "random-walk"}
-        The law.
-    threshold : float
-        The failure threshold.
-    rate : RateDistribution, optional
-        The rate prior.
-    diffusion : float, optional
-        The random walk's D.
+    t, value, sigma : array_like
+        The estimates and their standard deviations (or None).
+    law, threshold : str, float
+        ``"linear"``, ``"exponential"`` or ``"random-walk"``; the failure threshold.
+    rate, diffusion : RateDistribution, float, optional
+        The rate prior; the random walk's D.
     direction : {"rising", "falling"}, optional
         Default: the first value's side of the threshold.
-    method : {"auto", "kalman", "particle"}
-        The filter.
-    n_particles : int
-        Particles (or Kalman samples).
-    seed : int
-        Randomness.
+    method, n_particles, seed
+        As in :func:`estimate_rul`.
 
     Returns
     -------
@@ -875,8 +648,6 @@ def rul_from_estimates(t: object, value: object, sigma: object, law: str, thresh
     ----------
     .. [1] Sikorska, Hodkiewicz, Ma, MSSP 25(5) (2011), doi:10.1016/j.ymssp.2010.11.018.
     """
-    if law not in LAWS:
-        raise RULInputError(f"law: expected one of {', '.join(LAWS)}, found {law!r}")
     if not math.isfinite(threshold):
         raise RULInputError(f"threshold: expected a finite number, found {threshold!r}")
     ta, va, sa = check_estimates(t, value, sigma)
@@ -893,9 +664,7 @@ def rul_from_estimates(t: object, value: object, sigma: object, law: str, thresh
             k = int(np.flatnonzero(np.sign(va) != np.sign(va[0]))[0]) + 1 if va[0] else 1
             raise RULInputError(f"column value, row {k}: the exponential law needs values "
                                 f"of one sign and not 0")
-        y = np.log(np.abs(va))
-    else:
-        y = va
+    y = np.log(np.abs(va)) if law == "exponential" else va
     if sa is None and law == "random-walk":
         sa = np.full(va.shape, floor)
     if sa is None:

@@ -14,7 +14,6 @@ from prognosis.degradation import (
     LognormalRate,
     NormalRate,
     UniformRate,
-    convert_per,
     degradation_paths,
     parse_degradation,
     parse_rate,
@@ -139,16 +138,6 @@ def test_paths():
         degradation_paths(rw, 1.0, t, 0.1)
     with pytest.raises(ValueError, match="increasing"):
         degradation_paths(lin, 1.0, t[::-1], 0.1)
-
-
-def test_convert_per():
-    law = DegradationLaw("random-walk", NormalRate(1.0, 0.5), "hour", 9.0, "assumption",
-                         diffusion=0.1)
-    day = convert_per(law, "day")
-    assert day.rate == NormalRate(24.0, 12.0) and day.per == "day"
-    assert day.diffusion == pytest.approx(0.1 * math.sqrt(24))
-    with pytest.raises(DegradationSpecError, match="per km"):
-        convert_per(DegradationLaw("linear", FixedRate(1.0), "km", 1.0, "x"), "hour")
 
 
 def test_laws_are_values():

@@ -1,4 +1,4 @@
-"""RUL filters against the analytic case, the nonlinear laws, and properties of the distribution.
+"""RUL filters against the analytic case and the nonlinear laws; RUL distributions; metrics.
 
 The analytic case follows Jha, Dauphin-Tanguy, Ould-Bouamama, "Particle filter based hybrid
 prognostics for health monitoring of uncertain systems in bond graph framework", MSSP 75
@@ -8,6 +8,8 @@ the median RUL is exactly (theta_f - theta(t_p)) / mu.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
@@ -21,18 +23,30 @@ from prognosis.degradation import (
     NormalRate,
     UniformRate,
     degradation_paths,
+    time_to_threshold,
+)
+from prognosis.prognostic_metrics import (
+    MetricsInputError,
+    alpha_lambda_accuracy,
+    convergence,
+    cumulative_relative_accuracy,
+    evaluate_prognostics,
+    plot_alpha_lambda,
+    prognostic_horizon,
+    relative_accuracy,
 )
 from prognosis.rul import (
+    KalmanState,
+    ParticleCloud,
     RULDistribution,
     RULInputError,
     check_estimates,
     estimate_rul,
     kalman_filter,
     particle_filter,
-    prior_rul,
     rul_from_estimates,
+    rul_from_kalman,
     rul_from_particles,
-    time_to_threshold,
 )
 
 MU, S, THETA0, THETA_F, SIGMA = 0.01, 0.002, 1.0, 2.0, 0.003
@@ -54,10 +68,16 @@ def analytic():
 
 
 def test_analytic_prior_median():
-    """theta(t_p) known, rate from its prior: median (theta_f - theta_p) / mu."""
-    d = prior_rul(LINEAR, 1.4, 50.0, n_samples=40_000, seed=3)
-    assert d.median() == pytest.approx((THETA_F - 1.4) / MU, rel=0.02)
-    assert d.t_last == 50.0 and d.method == "prior"
+    """theta(t_p) known, rate from its prior: median (theta_f - theta_p) / mu, both filters."""
+    exact = (THETA_F - 1.4) / MU
+    state = KalmanState(50.0, np.array([1.4, MU]), np.diag([0.0, S**2]))
+    d = rul_from_kalman(state, LINEAR, "rising", n_samples=40_000, seed=3)
+    assert d.median() == pytest.approx(exact, rel=0.02) and d.t_last == 50.0
+    rng = np.random.default_rng(4)
+    rates = LINEAR.rate.sample((1, 40_000), rng)
+    cloud = ParticleCloud(50.0, np.full(rates.shape, 1.4), rates, np.full(rates.shape, 2.5e-5))
+    assert rul_from_particles(cloud, LINEAR, "rising", rng).median() == pytest.approx(
+        exact, rel=0.02)
 
 
 def test_kalman_on_the_analytic_case(analytic):
@@ -243,3 +263,106 @@ def test_rul_from_estimates_defaults():
         rul_from_estimates(t, t - 3.0, None, "exponential", 10.0)
     with pytest.raises(RULInputError, match="diffusion"):
         rul_from_estimates(t, t, None, "linear", 20.0, diffusion=0.1)
+
+
+# Prognostic metrics (Saxena, Celaya, Saha, Saha, Goebel, IJPHM 1(1) 2010,
+# doi:10.36001/ijphm.2010.v1i1.1336) on hand-computed cases.
+# A run to failure at t_EOL = 100, predictions every 20 h from t_P = 0.
+TM = np.array([0.0, 20.0, 40.0, 60.0, 80.0])
+TRUE_M = 100.0 - TM
+POINT = [70.0, 90.0, 63.0, 41.0, 20.5]
+
+
+def test_horizon_by_hand():
+    # band +-0.05 * 100 = 5: |70-100| no, |90-80| no, |63-60| yes, |41-40| yes, |20.5-20| yes
+    assert prognostic_horizon(TM, TRUE_M, POINT, alpha=0.05) == 100.0 - 40.0
+    # a late miss resets the horizon; a miss at the end means no horizon
+    assert prognostic_horizon(TM, TRUE_M, [100, 80, 50, 40, 20], alpha=0.05) == 100.0 - 60.0
+    assert prognostic_horizon(TM, TRUE_M, [100, 80, 60, 40, 30], alpha=0.05) == 0.0
+    assert prognostic_horizon(TM, TRUE_M, list(TRUE_M), alpha=0.01) == 100.0
+
+
+def test_alpha_lambda_by_hand():
+    # lambda 0.5: t_lambda = 50, first prediction at or after it is t = 60 (r* = 40)
+    assert alpha_lambda_accuracy(TM, TRUE_M, POINT, alpha=0.1, lam=0.5) == (True, 1.0)
+    assert alpha_lambda_accuracy(TM, TRUE_M, POINT, alpha=0.02, lam=0.5) == (False, 0.0)
+    # lambda 0.4: t_lambda = 40 exactly, r* = 60, cone +-20 % = [48, 72] holds 63
+    assert alpha_lambda_accuracy(TM, TRUE_M, POINT, alpha=0.2, lam=0.4)[0]
+    # a distribution: 3 of 4 samples inside [32, 48]
+    dists = [RULDistribution(np.array([x - 1, x, x + 1, x + 30]), t)
+             for x, t in zip(POINT, TM, strict=True)]
+    assert alpha_lambda_accuracy(TM, TRUE_M, dists, alpha=0.2, lam=0.5) == (True, 0.75)
+    assert alpha_lambda_accuracy(TM, TRUE_M, dists, alpha=0.2, lam=0.5, beta=0.8) == (False, 0.75)
+
+
+def test_relative_accuracy_by_hand():
+    assert relative_accuracy(TM, TRUE_M, POINT, lam=0.5) == pytest.approx(1 - 1 / 40)
+    ras = [1 - 30 / 100, 1 - 10 / 80, 1 - 3 / 60, 1 - 1 / 40, 1 - 0.5 / 20]
+    assert cumulative_relative_accuracy(TM, TRUE_M, POINT) == pytest.approx(np.mean(ras))
+    dists = [RULDistribution(np.array([x - 1, x, x + 1, x + 30]), t)
+             for x, t in zip(POINT, TM, strict=True)]
+    assert relative_accuracy(TM, TRUE_M, dists, lam=0.5, centre="median") == pytest.approx(
+        1 - 1 / 40)
+    assert relative_accuracy(TM, TRUE_M, dists, lam=0.5, centre="mean") == pytest.approx(
+        1 - abs(40 - (41 + 7.5)) / 40)
+
+
+def test_convergence_by_hand():
+    # error 1 on [0, 1), 0 after: the centroid of the unit square, (0.5, 0.5)
+    assert convergence([0, 1, 2], [2, 1, 0], [3.0, 1.0, 0.0]) == pytest.approx(math.sqrt(0.5))
+    assert convergence(TM, TRUE_M, list(TRUE_M)) == 0.0
+    # an error that shrinks converges faster than one that stays
+    shrinking = [100 + 20, 80 + 10, 60 + 5, 40 + 2, 20 + 1]
+    steady = [100 + 20, 80 + 20, 60 + 20, 40 + 20, 20 + 20]
+    assert convergence(TM, TRUE_M, shrinking) < convergence(TM, TRUE_M, steady)
+
+
+def test_evaluate_collects_them():
+    m = evaluate_prognostics(TM, TRUE_M, POINT, alpha=0.1, lam=0.5, horizon_alpha=0.05)
+    assert (m.t_p, m.t_eol, m.t_lambda) == (0.0, 100.0, 50.0)
+    assert m.horizon == 60.0 and m.alpha_lambda and m.alpha_lambda_mass == 1.0
+    assert m.relative_accuracy == pytest.approx(1 - 1 / 40)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"t": [0, 1], "true_rul": [1.0]}, "as many true RULs"),
+    ({"t": [1, 0, 2]}, "strictly increasing"),
+    ({"true_rul": [1, -1, 0]}, ">= 0"),
+    ({"alpha": 1.5}, "alpha"),
+    ({"beta": 0.0}, "beta"),
+])
+def test_bad_inputs(kwargs, message):
+    args = {"t": [0, 1, 2], "true_rul": [2.0, 1.0, 0.5], **kwargs}
+    preds = [1.0] * 3
+    with pytest.raises(MetricsInputError, match=message):
+        evaluate_prognostics(args["t"], args["true_rul"], preds,
+                             alpha=args.get("alpha", 0.2), beta=args.get("beta", 0.5))
+
+
+def _life():
+    """Filtered predictions over the life of one linearly degrading unit."""
+    rng = np.random.default_rng(3)
+    a, thf = 0.011, 2.0
+    t = np.arange(0.0, 91.0)
+    v = 1.0 + a * t + 0.004 * rng.standard_normal(t.size)
+    law = DegradationLaw("linear", NormalRate(0.01, 0.002), "hour", thf, "assumption")
+    times = np.arange(5.0, 86.0, 5.0)
+    preds = [estimate_rul(t[: int(k) + 1], v[: int(k) + 1], np.full(int(k) + 1, 0.004), law,
+                          n_particles=4000) for k in times]
+    return times, (thf - 1.0) / a - times, preds
+
+
+def test_filtered_predictions_over_life():
+    times, truth, preds = _life()
+    m = evaluate_prognostics(times, truth, preds, alpha=0.2, lam=0.5)
+    assert m.alpha_lambda and m.relative_accuracy > 0.9 and m.horizon > 0
+
+
+def test_alpha_lambda_figure(tmp_path):
+    times, truth, preds = _life()
+    fig = plot_alpha_lambda(times, truth, preds, alpha=0.2, lam=0.5, horizon_alpha=0.05)
+    path = tmp_path / "alpha_lambda.png"
+    fig.savefig(path, dpi=100)
+    assert path.stat().st_size > 10_000
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "time (h)" and len(ax.get_legend().get_texts()) == 4
