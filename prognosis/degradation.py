@@ -649,7 +649,9 @@ def time_to_threshold(law: DegradationLaw, theta: np.ndarray, rate: np.ndarray,
     """
     s = _sign(direction)
     theta, rate = np.broadcast_arrays(np.asarray(theta, float), np.asarray(rate, float))
-    d = s * (law.threshold - theta)          # distance still to go
+    d = law.threshold - theta                # distance still to go
+    if s.ndim or s < 0:
+        d *= s
     out = np.full(theta.shape, np.inf)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         if law.law == "exponential":
@@ -657,9 +659,9 @@ def time_to_threshold(law: DegradationLaw, theta: np.ndarray, rate: np.ndarray,
             ok = np.isfinite(tau) & (tau > 0)
             out[ok] = tau[ok]
         elif law.law == "linear" or law.diffusion == 0.0:
-            a = s * rate
-            ok = a > 0
-            out = np.where(ok, d / np.where(ok, a, 1.0), np.inf)
+            a = rate if s.ndim == 0 and s > 0 else s * rate
+            out = d / a
+            out[a <= 0] = np.inf
         else:
             a = np.broadcast_to(s * rate, d.shape)
             go = d > 0
@@ -675,4 +677,5 @@ def time_to_threshold(law: DegradationLaw, theta: np.ndarray, rate: np.ndarray,
             dn, an = d[neg][hit], np.abs(a[neg][hit])
             tn[hit] = rng.wald(dn / an, dn**2 / D2)
             out[neg] = tn
-    return np.where(d <= 0, 0.0, out)
+    out[d <= 0] = 0.0
+    return out

@@ -408,8 +408,13 @@ def particle_step(cloud: ParticleCloud, law: DegradationLaw, t: float, value: np
     B, N = theta.shape
     v = np.asarray(value, float).reshape(B, 1)
     sd = np.asarray(sigma, float).reshape(B, 1)
-    ll = np.log(cloud.weights) - 0.5 * ((theta - v) / sd) ** 2
-    w = np.exp(ll - ll.max(axis=1, keepdims=True))
+    ll = theta - v
+    ll *= 1.0 / sd
+    ll *= ll
+    ll *= -0.5
+    ll += np.log(cloud.weights)
+    ll -= ll.max(axis=1, keepdims=True)
+    w = np.exp(ll, out=ll)
     w /= w.sum(axis=1, keepdims=True)
     redo = 1.0 / (w * w).sum(axis=1) < ess_fraction * N
     if redo.any():
@@ -427,14 +432,17 @@ def particle_step(cloud: ParticleCloud, law: DegradationLaw, t: float, value: np
 
 def _systematic(theta: np.ndarray, rate: np.ndarray, w: np.ndarray,
                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Systematic resampling of every row at once (rows offset to one sorted axis)."""
+    """Systematic resampling of all rows by copy counts: the points (u + j) / N in each slice."""
     B, N = theta.shape
-    cdf = np.cumsum(w, axis=1)
-    cdf /= cdf[:, -1:]
-    cdf[:, -1] = 1.0
-    rows = np.arange(B, dtype=float)[:, None]
-    u = (rng.random((B, 1)) + np.arange(N)) / N
-    idx = np.searchsorted((cdf + rows).ravel(), (u + rows).ravel())
+    c = np.cumsum(w, axis=1)
+    c *= N / c[:, -1:]
+    c -= rng.random((B, 1))
+    np.floor(c, out=c)
+    c += 1.0
+    np.clip(c, 0.0, N, out=c)
+    c[:, -1] = N
+    copies = np.diff(c, axis=1, prepend=0.0).astype(np.intp).ravel()
+    idx = np.repeat(np.arange(B * N), copies)
     return theta.ravel()[idx].reshape(B, N), rate.ravel()[idx].reshape(B, N)
 
 
@@ -446,16 +454,14 @@ def _liu_west(theta: np.ndarray, rate: np.ndarray, delta: float,
     m1 = theta.mean(axis=1, keepdims=True)
     m2 = rate.mean(axis=1, keepdims=True)
     x1, x2 = theta - m1, rate - m2
-    s11 = (x1 * x1).mean(axis=1, keepdims=True)
-    s12 = (x1 * x2).mean(axis=1, keepdims=True)
-    s22 = (x2 * x2).mean(axis=1, keepdims=True)
+    s11 = np.einsum("ij,ij->i", x1, x1)[:, None] / theta.shape[1]
+    s12 = np.einsum("ij,ij->i", x1, x2)[:, None] / theta.shape[1]
+    s22 = np.einsum("ij,ij->i", x2, x2)[:, None] / theta.shape[1]
     l11 = np.sqrt(s11)
-    l21 = np.where(l11 > 0, s12 / np.where(l11 > 0, l11, 1.0), 0.0)
+    l21 = np.divide(s12, l11, out=np.zeros_like(s12), where=l11 > 0)
     l22 = np.sqrt(np.maximum(s22 - l21 * l21, 0.0))
-    e = rng.standard_normal((2,) + theta.shape)
-    theta = m1 + a * x1 + h * l11 * e[0]
-    rate = m2 + a * x2 + h * (l21 * e[0] + l22 * e[1])
-    return theta, rate
+    e = rng.standard_normal((2,) + theta.shape, dtype=np.float32)
+    return a * x1 + m1 + (h * l11) * e[0], a * x2 + m2 + (h * l21) * e[0] + (h * l22) * e[1]
 
 
 def particle_filter(t: object, value: object, sigma: object, law: DegradationLaw, *,
@@ -536,7 +542,7 @@ def rul_from_particles(cloud: ParticleCloud, law: DegradationLaw,
     """
     gen = np.random.default_rng(rng)
     theta, rate = cloud.theta, cloud.rate
-    if not np.allclose(cloud.weights, 1.0 / theta.shape[1], rtol=1e-9, atol=0.0):
+    if np.ptp(cloud.weights) > 1e-12 / theta.shape[1]:
         theta, rate = _systematic(theta, rate, cloud.weights, gen)
     d = np.asarray(direction)
     d = d.reshape(-1, 1) if d.ndim else d
