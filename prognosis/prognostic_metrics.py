@@ -492,9 +492,9 @@ def plot_alpha_lambda(t: Any, true_rul: Any, predictions: Sequence[Prediction], 
         if isinstance(p, RULDistribution):
             a, b = p.interval(level)
             lo[k], hi[k] = float(a), float(b)
-    style = {"font.size": 9.0, "axes.spines.top": False, "axes.spines.right": False,
-             "legend.fontsize": 8.0, "figure.facecolor": "white"}
-    with matplotlib.rc_context(style):
+    with matplotlib.rc_context({"font.size": 9.0, "axes.spines.top": False,
+                                "axes.spines.right": False, "legend.fontsize": 8.0,
+                                "figure.facecolor": "white"}):
         fig = Figure(figsize=(6.4, 4.0), layout="constrained")
         FigureCanvasAgg(fig)
         ax = fig.subplots()

@@ -406,12 +406,9 @@ def particle_step(cloud: ParticleCloud, law: DegradationLaw, t: float, value: np
         theta = theta + rate * dt + law.diffusion * math.sqrt(dt) * rng.standard_normal(
             theta.shape)
     B, N = theta.shape
-    v = np.asarray(value, float).reshape(B, 1)
-    sd = np.asarray(sigma, float).reshape(B, 1)
-    ll = theta - v
-    ll *= 1.0 / sd
-    ll *= ll
-    ll *= -0.5
+    v, sd = (np.asarray(x, float).reshape(B, 1) for x in (value, sigma))
+    ll = (theta - v) * (math.sqrt(0.5) / sd)
+    ll *= -ll
     ll += np.log(cloud.weights)
     ll -= ll.max(axis=1, keepdims=True)
     w = np.exp(ll, out=ll)
@@ -451,8 +448,7 @@ def _liu_west(theta: np.ndarray, rate: np.ndarray, delta: float,
     """Shrink towards the mean and jitter with the cloud's covariance (2 x 2 Cholesky)."""
     a = (3.0 * delta - 1.0) / (2.0 * delta)
     h = math.sqrt(max(1.0 - a * a, 0.0))
-    m1 = theta.mean(axis=1, keepdims=True)
-    m2 = rate.mean(axis=1, keepdims=True)
+    m1, m2 = theta.mean(axis=1, keepdims=True), rate.mean(axis=1, keepdims=True)
     x1, x2 = theta - m1, rate - m2
     s11 = np.einsum("ij,ij->i", x1, x1)[:, None] / theta.shape[1]
     s12 = np.einsum("ij,ij->i", x1, x2)[:, None] / theta.shape[1]
