@@ -8,7 +8,9 @@ place).  With alpha in (0, 1) and beta in (0, 1]:
 
 - **prognostic horizon** PH = t_EOL - t_j, where t_j is the first prediction time from which
   on every prediction puts at least beta of its mass within r*(t) +- alpha t_EOL (the
-  accuracy band as a fraction of the end of life); 0 when no such time exists;
+  accuracy band as a fraction of the end of life); 0 when no such time exists.  With
+  ``sustained=False``, t_j is the first prediction that meets the criterion, whatever
+  follows (the minimum over j in the paper's equation);
 - **alpha-lambda accuracy** at t_lambda = t_P + lambda (t_EOL - t_P): whether the
   prediction puts at least beta of its mass in the cone [(1 - alpha) r*, (1 + alpha) r*];
   the prediction used is the first made at or after t_lambda;
@@ -143,7 +145,7 @@ def _eol(t: np.ndarray, r: np.ndarray, t_eol: float | None) -> float:
 
 def prognostic_horizon(t: Any, true_rul: Any, predictions: Sequence[Prediction], *,
                        alpha: float = 0.05, beta: float = 0.5,
-                       t_eol: float | None = None) -> float:
+                       t_eol: float | None = None, sustained: bool = True) -> float:
     """Prognostic horizon PH = t_EOL - t_j (module docstring).
 
     Parameters
@@ -160,11 +162,13 @@ def prognostic_horizon(t: Any, true_rul: Any, predictions: Sequence[Prediction],
         Mass that must lie in the band.
     t_eol : float, optional
         End of life (default ``t[-1] + true_rul[-1]``).
+    sustained : bool
+        Require every later prediction to meet the criterion too (default).
 
     Returns
     -------
     float
-        PH, 0 when the predictions never settle in the band.
+        PH, 0 when the predictions never (or, sustained, not to the end) meet it.
 
     Raises
     ------
@@ -184,6 +188,8 @@ def prognostic_horizon(t: Any, true_rul: Any, predictions: Sequence[Prediction],
     eol = _eol(ta, ra, t_eol)
     ok = np.array([_mass(p, r - alpha * eol, r + alpha * eol) >= beta
                    for p, r in zip(predictions, ra, strict=True)])
+    if not sustained:
+        return float(eol - ta[int(np.argmax(ok))]) if ok.any() else 0.0
     if not ok[-1]:
         return 0.0
     bad = np.flatnonzero(~ok)

@@ -280,6 +280,10 @@ def test_horizon_by_hand():
     assert prognostic_horizon(TM, TRUE_M, [100, 80, 50, 40, 20], alpha=0.05) == 100.0 - 60.0
     assert prognostic_horizon(TM, TRUE_M, [100, 80, 60, 40, 30], alpha=0.05) == 0.0
     assert prognostic_horizon(TM, TRUE_M, list(TRUE_M), alpha=0.01) == 100.0
+    # the first prediction that meets it, whatever follows
+    late_miss = [100, 80, 50, 40, 20]
+    assert prognostic_horizon(TM, TRUE_M, late_miss, alpha=0.05, sustained=False) == 100.0
+    assert prognostic_horizon(TM, TRUE_M, [0, 0, 0, 0, 0], alpha=0.05, sustained=False) == 0.0
 
 
 def test_alpha_lambda_by_hand():
