@@ -413,17 +413,17 @@ def particle_step(cloud: ParticleCloud, law: DegradationLaw, t: float, value: np
     ll -= ll.max(axis=1, keepdims=True)
     w = np.exp(ll, out=ll)
     w /= w.sum(axis=1, keepdims=True)
-    redo = 1.0 / (w * w).sum(axis=1) < ess_fraction * N
-    if redo.any():
-        rt, rr = _systematic(theta, rate, w, rng)
+    redo = np.flatnonzero(1.0 / (w * w).sum(axis=1) < ess_fraction * N)
+    if redo.size:   # only the components that need it
+        rows = slice(None) if redo.size == B else redo
+        rt, rr = _systematic(theta[rows], rate[rows], w[rows], rng)
         if discount < 1.0:
             rt, rr = _liu_west(rt, rr, discount, rng)
-        if redo.all():
+        if redo.size == B:
             theta, rate, w = rt, rr, np.full_like(w, 1.0 / N)
         else:
-            m = redo[:, None]
-            theta, rate = np.where(m, rt, theta), np.where(m, rr, rate)
-            w = np.where(m, 1.0 / N, w)
+            rate = rate.copy()
+            theta[redo], rate[redo], w[redo] = rt, rr, 1.0 / N
     return ParticleCloud(float(t), theta, rate, w)
 
 
