@@ -23,6 +23,8 @@ PACKAGE = ROOT / "prognosis"
 #: Lowest layer first.  Module names are relative to ``prognosis`` ("" is the package).
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("package", ("", "exceptions")),
+    # degradation laws (the catalogue parses them), RUL filters and prognostic metrics
+    ("degradation", ("degradation", "rul", "prognostic_metrics")),
     ("structure", ("structure",)),
     ("catalogue", ("catalogue_values", "catalogue")),
     ("campaign values and store", ("_campaign_store", "campaign")),
@@ -43,7 +45,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("report", ("report",)),
     ("pipeline", ("diagnosis_system", "pipeline")),
     ("cli", ("cli._common", "cli._model", "cli._diagnosis", "cli._query", "cli._campaign",
-             "cli._prognosis", "cli", "__main__")),
+             "cli._prognosis", "cli._rul", "cli", "__main__")),
 )
 
 #: (importer, imported) pairs allowed against the layer order, with the reason.
