@@ -10,17 +10,32 @@ sympy expression directly.  Nothing is evaluated, imported or called on the way,
 from __future__ import annotations
 
 import ast
+import keyword
 import math
+import re
 from collections.abc import Callable, Mapping
 
 import sympy
 
 from bg_core.exceptions import ExpressionError
 
-__all__ = ["parse_expression", "FUNCTIONS", "MAX_EXPRESSION_LENGTH"]
+__all__ = ["parse_expression", "constant_value", "FUNCTIONS", "RESERVED_NAMES",
+           "MAX_EXPRESSION_LENGTH", "MAX_EXPRESSION_DEPTH", "MAX_UNARY_CHAIN",
+           "MAX_CONSTANT_DIGITS"]
 
+#: Longest expression text, in characters.
 MAX_EXPRESSION_LENGTH = 4000
-_MAX_DEPTH = 60
+#: Deepest nesting of brackets in the text, and of operations in the parsed tree.
+MAX_EXPRESSION_DEPTH = 100
+#: Longest run of unary signs (``- - -x``).
+MAX_UNARY_CHAIN = 16
+#: Most decimal digits in the numerator or denominator of a constant, and the largest
+#: decimal exponent of a floating-point constant: far beyond any physical value, and well
+#: below Python's 4,300-digit limit on printing integers.
+MAX_CONSTANT_DIGITS = 300
+_MAX_DEPTH = MAX_EXPRESSION_DEPTH
+_MAX_BITS = int(MAX_CONSTANT_DIGITS * math.log2(10))
+_UNARY_RUN = re.compile(r"(?:[-+~]\s*){%d,}" % (MAX_UNARY_CHAIN + 2))
 
 
 def _sign(x: sympy.Expr) -> sympy.Expr:
@@ -72,6 +87,12 @@ FUNCTIONS: Mapping[str, tuple[Callable[..., sympy.Expr], tuple[int, int]]] = {
 }
 
 _CONSTANTS: Mapping[str, sympy.Expr] = {"pi": sympy.pi}
+
+#: Names a parameter, input or signal may not take: the functions and constants of the
+#: expression language, the time ``t``, and Python keywords (the expressions are
+#: parsed, and their numeric code generated, as Python syntax).
+RESERVED_NAMES: frozenset[str] = frozenset(
+    {*FUNCTIONS, *_CONSTANTS, "t", *keyword.kwlist, *keyword.softkwlist})
 
 _CMP = {
     ast.Gt: sympy.StrictGreaterThan,
@@ -158,11 +179,112 @@ sqrt, step, tan, tanh, where)
             f"more than the {MAX_EXPRESSION_LENGTH} allowed"
         )
     src = src.replace("^", "**")
+    _check_text(src, where)
     try:
         tree = ast.parse(src, mode="eval")
     except SyntaxError as err:
         raise ExpressionError(f"{where}: cannot parse {text!r}: {err.msg}") from None
-    return _Builder(symbols, where, text).build(tree.body, 0)
+    except (RecursionError, MemoryError):
+        raise ExpressionError(f"{where}: expression nesting deeper than the parser "
+                              f"allows (at most {MAX_EXPRESSION_DEPTH} levels)") from None
+    expr = _Builder(symbols, where, text).build(tree.body, 0)
+    bad = expr.atoms(sympy.zoo.func, sympy.nan.func, sympy.oo.func,
+                     (-sympy.oo).func, sympy.I.func)
+    if bad:
+        what = "a complex value" if sympy.I in bad else "a division by zero or an infinite value"
+        raise ExpressionError(f"{where}: {text!r} gives {what}, expected a real finite "
+                              "expression")
+    return expr
+
+
+def _check_text(src: str, where: str) -> None:
+    """Bound bracket nesting and unary-sign chains before the text reaches the parser."""
+    depth = top = 0
+    for ch in src:
+        if ch in "([{":
+            depth += 1
+            if depth > top:
+                top = depth
+        elif ch in ")]}":
+            depth -= 1
+    if top > MAX_EXPRESSION_DEPTH:
+        raise ExpressionError(f"{where}: expression nesting deeper than "
+                              f"{MAX_EXPRESSION_DEPTH} levels ({top} brackets deep)")
+    run = _UNARY_RUN.search(src)
+    if run is not None:
+        n = sum(c in "-+~" for c in run.group()) - 1
+        raise ExpressionError(f"{where}: a chain of {n} unary operators, more than the "
+                              f"{MAX_UNARY_CHAIN} allowed")
+
+
+def constant_value(expr: sympy.Expr, where: str) -> float | None:
+    """The value of an expression without free symbols, checked real and finite.
+
+    Parameters
+    ----------
+    expr : sympy.Expr
+        The expression.
+    where : str
+        Prefix of error messages.
+
+    Returns
+    -------
+    float or None
+        The value, or None if the expression still has free symbols.
+
+    Raises
+    ------
+    ExpressionError
+        If the value is complex, infinite or undefined (``nan``).
+
+    Examples
+    --------
+    >>> import sympy
+    >>> constant_value(sympy.sqrt(4), "x")
+    2.0
+    >>> constant_value(sympy.exp(sympy.Integer(1000)), "element 'R'")
+    Traceback (most recent call last):
+    ...
+    bg_core.exceptions.ExpressionError: element 'R': the value exp(1000) is not a finite floating-point number
+    """
+    if expr.free_symbols:
+        return None
+    try:
+        v = complex(expr.evalf(17))
+    except (TypeError, ValueError, ArithmeticError):
+        raise ExpressionError(f"{where}: the value {_short(expr)} is not a number") from None
+    if v.imag != 0:
+        raise ExpressionError(f"{where}: the value {_short(expr)} is complex ({v}), "
+                              "expected a real number")
+    if not math.isfinite(v.real):
+        raise ExpressionError(f"{where}: the value {_short(expr)} is not a finite "
+                              "floating-point number")
+    return v.real
+
+
+def _short(expr: sympy.Basic) -> str:
+    text = str(expr)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _bits(x: sympy.Expr) -> int:
+    """Size of a number in bits (numerator or denominator, or binary exponent)."""
+    if isinstance(x, sympy.Rational):
+        return max(int(x.p).bit_length(), int(x.q).bit_length())
+    if isinstance(x, sympy.Float):
+        _sign_, man, exp, bc = x._mpf_
+        if not man:
+            return 0
+        return abs(int(exp) + int(bc))
+    return 0
+
+
+def _coeff(x: sympy.Expr) -> sympy.Expr:
+    if isinstance(x, sympy.Number):
+        return x
+    if isinstance(x, sympy.Mul):
+        return x.as_coeff_Mul()[0]
+    return sympy.Integer(1)
 
 
 class _Builder:
@@ -185,6 +307,9 @@ class _Builder:
             if isinstance(v, bool) or not isinstance(v, int | float):
                 raise self.fail(f"constant {v!r} is not a number")
             if isinstance(v, int):
+                if v.bit_length() > _MAX_BITS:
+                    raise self.fail(f"integer constant of about {int(v.bit_length() * 0.30103)}"
+                                    f" digits, more than the {MAX_CONSTANT_DIGITS} allowed")
                 return sympy.Integer(v)
             if not math.isfinite(v):
                 raise self.fail(f"constant {v!r} is not finite")
@@ -203,7 +328,7 @@ class _Builder:
         if isinstance(node, ast.UnaryOp):
             operand = self.build(node.operand, d)
             if isinstance(node.op, ast.USub):
-                return -operand
+                return -operand  # type: ignore[no-any-return]
             if isinstance(node.op, ast.UAdd):
                 return operand
             if isinstance(node.op, ast.Not):
@@ -212,20 +337,7 @@ class _Builder:
         if isinstance(node, ast.BinOp):
             a = self._as_value(self.build(node.left, d))
             b = self._as_value(self.build(node.right, d))
-            op = node.op
-            if isinstance(op, ast.Add):
-                return a + b
-            if isinstance(op, ast.Sub):
-                return a - b
-            if isinstance(op, ast.Mult):
-                return a * b
-            if isinstance(op, ast.Div):
-                return a / b
-            if isinstance(op, ast.Pow):
-                if isinstance(b, sympy.Number) and abs(float(b)) > 64:
-                    raise self.fail(f"exponent {b} is larger than 64 in absolute value")
-                return a**b
-            raise self.fail(f"operator {type(op).__name__} is not allowed")
+            return self._bounded(self._binop(node.op, a, b))
         if isinstance(node, ast.Compare):
             if len(node.ops) != 1:
                 raise self.fail("chained comparisons are not allowed; use two comparisons")
@@ -264,8 +376,43 @@ class _Builder:
             if fname == "where":
                 return func(self._as_bool(args[0]), self._as_value(args[1]),
                             self._as_value(args[2]))
-            return func(*[self._as_value(a) for a in args])
+            return self._bounded(func(*[self._as_value(a) for a in args]))
         raise self.fail(f"{type(node).__name__} is not allowed in expressions")
+
+    def _binop(self, op: ast.operator, a: sympy.Expr, b: sympy.Expr) -> sympy.Expr:
+        if isinstance(op, ast.Add):
+            return a + b
+        if isinstance(op, ast.Sub):
+            return a - b
+        if isinstance(op, ast.Mult):
+            return a * b
+        if isinstance(op, ast.Div):
+            if b == 0:
+                raise self.fail(f"division by zero in {self.text!r}")
+            return a / b
+        if isinstance(op, ast.Pow):
+            if isinstance(b, sympy.Number) and abs(float(b)) > 64:
+                raise self.fail(f"exponent {_short(b)} is larger than 64 in absolute value")
+            if isinstance(b, sympy.Number):
+                if a == 0 and b < 0:
+                    raise self.fail(f"division by zero (0 to a negative power) in {self.text!r}")
+                # Bound the size of the number before sympy computes it exactly: nested
+                # powers of constants grow without limit ((9**64)**64)**64 ...
+                grow = _bits(_coeff(a)) * abs(float(b))
+                if grow > _MAX_BITS:
+                    raise self.fail(f"a constant larger than 1e{MAX_CONSTANT_DIGITS} in "
+                                    f"{self._shown()} (powers of constants nest too far)")
+            return a**b
+        raise self.fail(f"operator {type(op).__name__} is not allowed")
+
+    def _bounded(self, x: sympy.Expr) -> sympy.Expr:
+        if _bits(_coeff(x)) > _MAX_BITS:
+            raise self.fail(f"a constant larger than 1e{MAX_CONSTANT_DIGITS} or smaller than "
+                            f"1e-{MAX_CONSTANT_DIGITS} in {self._shown()}")
+        return x
+
+    def _shown(self) -> str:
+        return repr(self.text) if len(self.text) <= 60 else repr(self.text[:57] + "...")
 
     @staticmethod
     def _as_value(x: sympy.Basic) -> sympy.Expr:

@@ -21,6 +21,7 @@ The language (see DESIGN.md)::
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import tomllib
@@ -33,8 +34,9 @@ import sympy
 
 from bg_core.elements import ELEMENT_SPECS, LAW_SYMBOLS, Input, Law, Sensor, make_element, state_name
 from bg_core.exceptions import BondError, BondGraphError, ModelFileError
-from bg_core.expressions import parse_expression
+from bg_core.expressions import RESERVED_NAMES, constant_value, parse_expression
 from bg_core.graph import BondGraph
+from bg_core.limits import check_toml_data, check_toml_text, read_text_file
 from bg_core.types import ElementKind, Parameter, Port
 
 __all__ = [
@@ -60,6 +62,8 @@ _PARAM_KEYS = {"value", "unit", "component", "tolerance", "description", "expr"}
 _SENSOR_KEYS = {"type", "at", "unit", "description"}
 _SUB_KEYS = {"capsule", "parameters", "inputs", "description"}
 _RESERVED = {"t", "pi"}
+_SIGNAL_KINDS = {"parameter", "input", "sensor", "output"}
+_POSITIVE_KEYS = {("I", "i"), ("C", "c")}
 _MAX_DEPTH = 16
 
 
@@ -79,20 +83,21 @@ class _Flat:
 
 
 def _read_toml(path: Path, where: str) -> dict[str, Any]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise _fail(where, f"file {str(path)!r} not found") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise _fail(where, f"cannot read {str(path)!r}: {err}") from None
+    # A regular file of bounded size only: refused before it is opened otherwise.
+    text = read_text_file(path, where)
     return _parse_toml(text, str(path))
 
 
 def _parse_toml(text: str, where: str) -> dict[str, Any]:
+    check_toml_text(text, where)
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise _fail(where, f"malformed TOML: {err}") from None
+    except (RecursionError, MemoryError, ValueError) as err:
+        raise _fail(where, f"malformed TOML: {' '.join(str(err).split())[:200]}") from None
+    check_toml_data(data, where)
+    return data
 
 
 def _find_capsule(ref: str, base_dir: Path, library: Sequence[Path], where: str) -> Path:
@@ -240,6 +245,10 @@ class _Loader:
                 raise _fail(w, "expected a table with key 'capsule'")
             if (p + inst) in self.flat.elements:
                 raise _fail(w, "an element has the same name")
+            for key in ("parameters", "inputs"):
+                if not isinstance(spec.get(key, {}), dict):
+                    raise _fail(w, f"key {key!r}: expected a table such as {{ Ra = 2.0 }}, "
+                                   f"found {type(spec[key]).__name__} {spec[key]!r}")
             params = dict(spec.get("parameters", {}))
             for k, v in spec.items():
                 if k not in _SUB_KEYS:
@@ -300,8 +309,9 @@ class _Loader:
         if not _NAME.match(name):
             raise _fail(where, f"{what} name {name!r} is not a valid identifier "
                                "(letters, digits and _, not starting with a digit)")
-        if name in _RESERVED:
-            raise _fail(where, f"{what} name {name!r} is reserved")
+        if name in _RESERVED or (what in _SIGNAL_KINDS and name in RESERVED_NAMES):
+            raise _fail(where, f"{what} name {name!r} is reserved (a function, constant or "
+                               "keyword of the expression language)")
 
     def _parse_bond(self, text: str, where: str) -> tuple[str | None, str, str]:
         name = None
@@ -353,6 +363,8 @@ class _Loader:
             v = spec["value"]
             if isinstance(v, bool) or not isinstance(v, int | float):
                 raise _fail(w, f"'value' must be a number, found {v!r}")
+            if not math.isfinite(float(v)):
+                raise _fail(w, f"'value' must be a finite number, found {v!r}")
             tol = spec.get("tolerance")
             if tol is not None and (isinstance(tol, bool) or not isinstance(tol, int | float)
                                     or tol < 0):
@@ -400,6 +412,9 @@ class _Loader:
 
         for name in derived:
             resolve(name, ())
+        self._values = {sympy.Symbol(n): sympy.Float(q.value) for n, q in bg.parameters.items()}
+        for name, expr in resolved.items():
+            self._constant(expr, derived[name][1] + ", key 'expr'")
         all_syms = {**base_syms, **{k: v for k, v in resolved.items()}}
         for name, (spec, w, scope) in flat.inputs.items():
             names = self._scope(scope, {k: v for k, v in all_syms.items()
@@ -421,6 +436,14 @@ class _Loader:
             except BondGraphError as err:
                 raise type(err)(f"{w}: {err}") from None
         return bg
+
+    def _constant(self, expr: sympy.Expr, where: str) -> float | None:
+        """The value of an expression at the nominal parameters, if it has no other symbol."""
+        values = getattr(self, "_values", {})
+        try:
+            return constant_value(expr.xreplace(values) if values else expr, where)
+        except BondGraphError as err:
+            raise type(err)(str(err)) from None
 
     def _scope(self, prefix: str, syms: Mapping[str, sympy.Expr]) -> dict[str, sympy.Expr]:
         if not prefix:
@@ -460,6 +483,11 @@ class _Loader:
                            f"(expected {', '.join(sorted(allowed - {'type'}))})")
         names = self._scope(prefix, syms)
         exprs = {k: self._expr(spec[k], names, f"{w}, key {k!r}") for k in es.keys if k in spec}
+        for k, ex in exprs.items():
+            v = self._constant(ex, f"{w}, key {k!r}")
+            if v is not None and v <= 0 and (kind.value, k) in _POSITIVE_KEYS:
+                raise _fail(w, f"key {k!r}: expected a positive value, found {v:g}"
+                               + ("" if isinstance(spec[k], int | float) else f" ({spec[k]})"))
         law = None
         if "law" in spec:
             law = self._law(kind, spec["law"], names, w)
