@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,7 +21,8 @@ import numpy as np
 import sympy
 
 from bg_core.equations import T, StateEquations
-from bg_core.exceptions import SimulationError
+from bg_core.exceptions import BondGraphError, SimulationError
+from bg_core.limits import MAX_RHS_EVALUATIONS, check_time_span, check_tolerance
 
 __all__ = [
     "NumericModel",
@@ -140,6 +142,19 @@ def compile_numeric(eqs: StateEquations) -> NumericModel:
     us = [real[u] for u in eqs.inputs]
     rhs_list = [e.xreplace(real) for e in eqs.rhs]
     args = (t_r, xs, ps, us)
+    try:
+        return _generate(eqs, rhs_list, args, xs, ps, t_r, real, t0)
+    except (KeyError, TypeError, ValueError, NameError, SyntaxError, RecursionError,
+            MemoryError) as err:
+        raise SimulationError(
+            f"model {eqs.name!r}: cannot generate numeric code for the equations "
+            f"({type(err).__name__}: {' '.join(str(err).split())[:120]}); a constant that "
+            "is not a real finite number?") from None
+
+
+def _generate(eqs: StateEquations, rhs_list: list[Any], args: tuple[Any, ...],
+              xs: list[Any], ps: list[Any], t_r: Any, real: Mapping[Any, Any],
+              t0: float) -> NumericModel:
     rhs = sympy.lambdify(args, rhs_list, modules="numpy", cse=True, docstring_limit=0)
     index = {x: i for i, x in enumerate(xs)}
     rows, cols, entries = [], [], []
@@ -183,7 +198,8 @@ class SimulationResult:
         Unit of each column where known.
     status : int
         0 on success, negative on failure (solver status, or -2 for a non-finite state,
-        -3 for an error raised while evaluating the model).
+        -3 for an error raised while evaluating the model, -4 when stopped at the
+        evaluation limit).
     message : str
         Solver message.
     nfev : int
@@ -263,6 +279,12 @@ class _NonFinite(Exception):
         self.t = t
 
 
+class _TooManyEvaluations(Exception):
+    def __init__(self, t: float) -> None:
+        super().__init__(t)
+        self.t = t
+
+
 def parameter_vector(eqs: StateEquations, params: Mapping[str, float] | None = None
                      ) -> np.ndarray:
     """Parameter values in model order, with overrides.
@@ -315,6 +337,7 @@ def simulate(
     rtol: float = 1e-6,
     atol: float = 1e-9,
     max_step: float = math.inf,
+    max_evaluations: int = MAX_RHS_EVALUATIONS,
 ) -> SimulationResult:
     """Simulate state equations from ``t_start`` to ``t_end``.
 
@@ -343,6 +366,9 @@ def simulate(
         Solver tolerances.
     max_step : float
         Largest step, s (make it small when inputs switch abruptly).
+    max_evaluations : int
+        Right-hand-side evaluations after which the integration stops with status -4
+        (bounds the work of a time span far longer than the model's time constants).
 
     Returns
     -------
@@ -353,8 +379,10 @@ def simulate(
     Raises
     ------
     SimulationError
-        On bad arguments (unknown parameter or state, bad time span), never on solver
-        failure.
+        On bad arguments (unknown parameter or state; a time span that is not finite and
+        increasing, shorter than :data:`bg_core.limits.MIN_TIME_SPAN`, or sampled by more
+        than :data:`bg_core.limits.MAX_POINTS` points; tolerances that are not positive
+        finite numbers; ``max_step`` not positive), never on solver failure.
 
     Examples
     --------
@@ -370,11 +398,21 @@ def simulate(
 
     nm = eqs if isinstance(eqs, NumericModel) else compile_numeric(eqs)
     e = nm.eqs
-    if not (math.isfinite(t_end) and math.isfinite(t_start)) or t_end <= t_start:
-        raise SimulationError(
-            f"model {e.name!r}: t_end must be a finite number greater than t_start "
-            f"({t_start}), found {t_end}"
-        )
+    where = f"model {e.name!r}"
+    try:
+        t_start, t_end = float(t_start), float(t_end)
+    except (TypeError, ValueError):
+        raise SimulationError(f"{where}: t_start and t_end must be numbers, found "
+                              f"{t_start!r} and {t_end!r}") from None
+    check_time_span(t_start, t_end, n_points if t_eval is None else 2, where,
+                    error=SimulationError)
+    rtol = check_tolerance(rtol, "rtol", where, error=SimulationError)
+    atol = check_tolerance(atol, "atol", where, error=SimulationError)
+    if not (isinstance(max_step, int | float) and max_step > 0) or math.isnan(max_step):
+        raise SimulationError(f"{where}: max_step must be a positive number, found {max_step!r}")
+    if (t_end - t_start) / max_step > max_evaluations:
+        raise SimulationError(f"{where}: max_step {max_step:g} s would take more than "
+                              f"{max_evaluations} steps over {t_end - t_start:g} s")
     p = parameter_vector(e, params)
     n = e.n_states
     x_init = np.zeros(n)
@@ -384,12 +422,14 @@ def simulate(
             for k, v in x0.items():
                 if k not in index:
                     raise SimulationError(f"model {e.name!r}: unknown state {k!r} in x0")
-                x_init[index[k]] = float(v)
+                x_init[index[k]] = _finite(v, f"{where}: x0[{k!r}]")
         else:
             arr = np.asarray(x0, dtype=float).reshape(-1)
             if arr.shape != (n,):
                 raise SimulationError(
                     f"model {e.name!r}: x0 has {arr.size} values, expected {n}")
+            if not np.all(np.isfinite(arr)):
+                raise SimulationError(f"{where}: x0 holds a value that is not finite")
             x_init = arr.copy()
     if t_eval is None:
         te = np.linspace(t_start, t_end, n_points)
@@ -410,7 +450,12 @@ def simulate(
         return SimulationResult(e.name, _ro(te), (), _ro(np.zeros((te.size, 0))), e.outputs,
                                 _ro(y), units, 0, "no states: outputs evaluated directly")
 
+    calls = [0]
+
     def f(t: float, x: np.ndarray) -> np.ndarray:
+        calls[0] += 1
+        if calls[0] > max_evaluations:
+            raise _TooManyEvaluations(t)
         with np.errstate(all="ignore"):
             dx = np.asarray(nm.rhs(t, x, p, nm.inputs(t, p)), dtype=float)
         if not np.all(np.isfinite(dx)):
@@ -428,7 +473,8 @@ def simulate(
         kwargs["jac"] = jac
     wall = time.perf_counter()
     try:
-        with np.errstate(all="ignore"):  # overflow is detected and reported below
+        with np.errstate(all="ignore"), warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")  # overflow is detected and reported below
             sol = solve_ivp(f, (t_start, t_end), x_init, method=method, **kwargs)
     except _NonFinite as err:
         return SimulationResult(
@@ -436,17 +482,56 @@ def simulate(
             e.outputs, _ro(np.zeros((0, len(e.outputs)))), units, -2,
             f"the state derivative became non-finite at t = {err.t:.6g} s",
             0, time.perf_counter() - wall)
-    except (ArithmeticError, ValueError, TypeError) as err:
+    except _TooManyEvaluations as err:
+        return SimulationResult(
+            e.name, _ro(np.zeros(0)), tuple(s.name for s in e.states), _ro(np.zeros((0, n))),
+            e.outputs, _ro(np.zeros((0, len(e.outputs)))), units, -4,
+            f"stopped after {max_evaluations} right-hand-side evaluations at "
+            f"t = {err.t:.6g} s (MAX_RHS_EVALUATIONS); shorten the time span",
+            max_evaluations, time.perf_counter() - wall)
+    except BondGraphError:
+        raise
+    except (ArithmeticError, ValueError, TypeError, LookupError, AttributeError,
+            np.linalg.LinAlgError) as err:
         return SimulationResult(
             e.name, _ro(np.zeros(0)), tuple(s.name for s in e.states), _ro(np.zeros((0, n))),
             e.outputs, _ro(np.zeros((0, len(e.outputs)))), units, -3,
-            f"error while evaluating the model: {err}", 0, time.perf_counter() - wall)
+            f"error while evaluating the model: {' '.join(str(err).split())[:200]}", 0,
+            time.perf_counter() - wall)
     wall = time.perf_counter() - wall
-    xt = sol.y.T.copy()
-    y = _outputs(nm, sol.t, xt, p)
+    # On a failure at the first step solve_ivp returns no samples (``y`` is then an
+    # empty list, not an array).
+    t_out = np.asarray(sol.t, dtype=float).reshape(-1)
+    xt = np.asarray(sol.y, dtype=float).reshape(n, -1).T.copy() if t_out.size \
+        else np.zeros((0, n))
+    if xt.shape[0] != t_out.size:
+        t_out = t_out[: xt.shape[0]]
+    status = int(sol.status)
+    message = " ".join(str(sol.message).split())
+    if status >= 0 and t_out.size != te.size:
+        status, message = -1, f"the solver stopped early: {message}"
+    if status >= 0 and not np.all(np.isfinite(xt)):
+        status, message = -2, "the state became non-finite"
+    if status < 0 and caught:
+        # The solver's own warnings say why it failed: keep them in the one-line message.
+        message = f"{message} ({' '.join(str(caught[0].message).split())})"
+    elif caught:
+        for w in caught:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    y = _outputs(nm, t_out, xt, p)
     return SimulationResult(
-        e.name, _ro(sol.t), tuple(s.name for s in e.states), _ro(xt), e.outputs, _ro(y),
-        units, int(sol.status), str(sol.message), int(sol.nfev), wall)
+        e.name, _ro(t_out), tuple(s.name for s in e.states), _ro(xt), e.outputs, _ro(y),
+        units, status, message, int(sol.nfev), wall)
+
+
+def _finite(v: Any, where: str) -> float:
+    try:
+        fv = float(v)
+    except (TypeError, ValueError):
+        raise SimulationError(f"{where}: expected a number, found {v!r}") from None
+    if not math.isfinite(fv):
+        raise SimulationError(f"{where}: expected a finite number, found {fv}")
+    return fv
 
 
 def _outputs(nm: NumericModel, t: np.ndarray, x: np.ndarray, p: np.ndarray) -> np.ndarray:
