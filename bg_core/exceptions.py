@@ -21,6 +21,7 @@ __all__ = [
     "StructuralError",
     "SimulationError",
     "DataError",
+    "OutputError",
     "BondGraphWarning",
 ]
 
@@ -93,6 +94,12 @@ class SimulationError(BondGraphError, RuntimeError):
 
 class DataError(BondGraphError, ValueError):
     """Measured or simulated data do not have the expected form."""
+
+
+class OutputError(BondGraphError, OSError):
+    """A result cannot be written where it was asked for (folder missing or read-only,
+    target a directory, disk full); the message names the file, and the fallback file
+    holding the result when there is one."""
 
 
 class BondGraphWarning(UserWarning):

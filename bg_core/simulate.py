@@ -33,6 +33,7 @@ __all__ = [
 ]
 
 _DENSE_LIMIT = 96
+_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
 @dataclass(frozen=True, eq=False)
@@ -442,6 +443,9 @@ def simulate(
                 f"[{t_start}, {t_end}]")
     if method == "auto":
         method = "LSODA" if n <= _DENSE_LIMIT else "BDF"
+    elif method not in _METHODS:
+        raise SimulationError(f"{where}: method {method!r} is not one of auto, "
+                              f"{', '.join(_METHODS)}")
     units = {s.name: u for s, u in zip(e.states, e.state_units, strict=True) if u}
     units.update({y: u for y, u in zip(e.outputs, e.output_units, strict=True) if u})
 

@@ -7,15 +7,18 @@ import csv
 import io
 import json
 import os
+import stat
 import sys
-from collections.abc import Mapping, Sequence
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from bg_core.exceptions import BondGraphError, DataError, ModelFileError
+from bg_core.exceptions import BondGraphError, DataError, ModelFileError, OutputError
+from bg_core.fileio import temporary_path
 
 __all__ = ["add_format", "emit", "emit_table", "load_model_arg", "default_model",
-           "check_out_path", "say"]
+           "check_out_path", "check_output_path", "write_output", "say"]
 
 
 def say(text: str = "") -> None:
@@ -92,15 +95,134 @@ def check_out_path(path: str, suffixes: Sequence[str], what: str = "--out") -> P
     -------
     Path
         The path, its parent created.
+
+    Raises
+    ------
+    DataError
+        If the suffix is not one of ``suffixes``.
+    OutputError
+        As :func:`check_output_path`.
     """
     p = Path(path)
     if p.suffix.lower() not in suffixes:
         raise DataError(f"{what} {path}: expected a file ending in {' or '.join(suffixes)}")
+    return check_output_path(path, what)
+
+
+def check_output_path(path: str | os.PathLike[str], what: str = "--out") -> Path:
+    """Check, before the work starts, that a result file can be written at ``path``.
+
+    Every subcommand that writes a file (``--out``, ``--plot``, ...) calls this while it
+    parses its arguments, so that a bad destination fails in a second, not after the
+    computation.  The folder is created if missing (as :func:`check_out_path` always
+    did); then a probe file is created and removed in it, which also catches read-only
+    file systems and permission rules that :func:`os.access` misses.  Write the result
+    with :func:`write_output`.
+
+    Parameters
+    ----------
+    path : path-like
+        The result file.
+    what : str
+        The option, for messages (``"--out"``).
+
+    Returns
+    -------
+    Path
+        The path.
+
+    Raises
+    ------
+    OutputError
+        If the target is a directory or another non-regular file (a device, FIFO), its
+        folder cannot be created, or the folder is not writable; exit code 2.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> check_output_path(tempfile.gettempdir(), "--out")
+    Traceback (most recent call last):
+    ...
+    bg_core.exceptions.OutputError: --out /tmp: is a directory, expected a file name
+    """
+    p = Path(path)
+    if not p.name or p.name in (".", ".."):
+        raise OutputError(f"{what} {path}: expected a file name, found a folder")
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        st = None
+    except OSError as err:
+        raise OutputError(f"{what} {path}: cannot use it ({err.strerror})") from None
+    if st is not None and stat.S_ISDIR(st.st_mode):
+        raise OutputError(f"{what} {path}: is a directory, expected a file name")
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        raise OutputError(f"{what} {path}: is not a regular file (a device, FIFO or socket), "
+                          "expected a file name")
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise OutputError(f"{what} {path}: its folder {str(p.parent)!r} is a file") from None
     except OSError as err:
-        raise DataError(f"{what} {path}: cannot create its folder ({err.strerror})") from None
+        raise OutputError(f"{what} {path}: cannot create its folder ({err.strerror})") \
+            from None
+    probe = temporary_path(p)
+    try:
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise OutputError(f"{what} {path}: its folder {str(p.parent) or '.'!r} is not writable "
+                          f"({err.strerror})") from None
     return p
+
+
+def write_output(path: Path, write: Callable[[Path], Any], what: str = "--out") -> Path:
+    """Write a computed result, keeping it in a fallback file if the destination fails.
+
+    ``write(target)`` must write the whole result to ``target`` atomically (through
+    :func:`bg_core.fileio.atomic_write`, or a writer that renames into place).  If it
+    raises :class:`OSError` (disk full, folder removed or made read-only during the
+    work), the result is written once more into the system's temporary folder and the
+    error names that file, so that a long computation is not lost.
+
+    Parameters
+    ----------
+    path : Path
+        The destination, checked beforehand with :func:`check_output_path`.
+    write : callable
+        ``write(target: Path)``.
+    what : str
+        The option, for messages.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    OutputError
+        If the destination cannot be written; the message names the fallback file that
+        holds the result, or says it is lost when the temporary folder failed too.
+    """
+    try:
+        write(path)
+        return path
+    except OSError as err:
+        reason = err.strerror or str(err)
+    fd, name = tempfile.mkstemp(prefix=f"prognosis-{path.stem}-", suffix=path.suffix)
+    os.close(fd)
+    fallback = Path(name)
+    try:
+        write(fallback)
+    except OSError as err2:
+        fallback.unlink(missing_ok=True)
+        raise OutputError(f"{what} {path}: cannot write it ({reason}); the result is lost "
+                          f"(the temporary folder failed too: {err2.strerror or err2})") \
+            from None
+    raise OutputError(f"{what} {path}: cannot write it ({reason}); the result was kept in "
+                      f"{fallback}")
 
 
 def add_format(p: argparse.ArgumentParser, choices: Sequence[str] = ("table", "json", "csv"),

@@ -7,7 +7,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-from bg_core.exceptions import DataError, SimulationError
+from bg_core.exceptions import DataError, OutputError, SimulationError
+from bg_core.fileio import atomic_write
+from bg_core.limits import MAX_POINTS, check_csv_table, check_time_span, check_tolerance
 from prognosis.cli._common import (
     add_format,
     check_out_path,
@@ -15,6 +17,7 @@ from prognosis.cli._common import (
     emit_table,
     load_model_arg,
     say,
+    write_output,
 )
 
 __all__ = ["register"]
@@ -45,7 +48,8 @@ def register(sub: Any) -> None:
     p.add_argument("--t-end", type=float, default=None, help="end time, s (default 1)")
     p.add_argument("--out", default=None, help="results file (.parquet or .csv)")
     p.add_argument("--plot", default=None, help="figure of the signals (.png or .svg)")
-    p.add_argument("--points", type=int, default=501, help="number of samples (default 501)")
+    p.add_argument("--points", type=int, default=501,
+                   help=f"number of samples (default 501, at most {MAX_POINTS})")
     p.add_argument("--method", default="auto",
                    help="solver: auto, RK45, DOP853, Radau, BDF, LSODA (default auto)")
     p.add_argument("--rtol", type=float, default=1e-6)
@@ -153,21 +157,33 @@ def _simulate(args: argparse.Namespace) -> int:
         raise DataError(f"--t-end {args.t_end}: expected a positive number of seconds")
     if args.points < 2:
         raise DataError(f"--points {args.points}: expected at least 2")
+    # Every limit and destination is checked before the model is even read.
+    if args.points > MAX_POINTS:
+        raise DataError(f"--points {args.points}: expected at most {MAX_POINTS} samples "
+                        "(MAX_POINTS)")
+    check_time_span(0.0, t_end, args.points, f"--t-end {args.t_end}")
+    rtol = check_tolerance(args.rtol, "--rtol", "simulate")
+    atol = check_tolerance(args.atol, "--atol", "simulate")
+    if not args.batch and args.method not in _METHODS:
+        raise DataError(f"--method {args.method}: expected one of {', '.join(_METHODS)}")
+    sets = _parse_sets(args.set)
     out = check_out_path(args.out, (".parquet", ".csv")) if args.out else None
     plot = check_out_path(args.plot, (".png", ".svg"), "--plot") if args.plot else None
+    if args.batch:
+        check_csv_table(args.batch, f"--batch {args.batch}")
     bg, ca = _causal(args.model)
     eqs = derive_state_equations(bg, ca)
     if args.batch:
         return _simulate_batch(args, eqs, t_end, out)
-    res = simulate(eqs, t_end, n_points=args.points, params=_parse_sets(args.set),
-                   method=args.method, rtol=args.rtol, atol=args.atol)
+    res = simulate(eqs, t_end, n_points=args.points, params=sets, method=args.method,
+                   rtol=rtol, atol=atol)
     df = res.to_frame()
     if out is not None:
-        _write_frame(df, out)
+        write_output(out, lambda target: _write_frame(df, target))
     if plot is not None:
         from bg_core.draw import plot_signals
 
-        plot_signals(res, plot)
+        write_output(plot, lambda target: plot_signals(res, target), "--plot")
     summary = {"model": bg.name, "status": res.status, "message": res.message,
                "samples": int(len(df)), "t_end": float(df["t"].iloc[-1]) if len(df) else None,
                "final": {c: float(df[c].iloc[-1]) for c in df.columns if c != "t"} if len(df)
@@ -192,27 +208,30 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_frame(df: Any, out: Path) -> None:
-    import os
+_METHODS = ("auto", "RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
-    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-    try:
-        if out.suffix.lower() == ".parquet":
-            df.attrs = {k: (v if not isinstance(v, dict) else dict(v)) for k, v in df.attrs.items()}
-            df.to_parquet(tmp, index=False)
-        else:
-            df.to_csv(tmp, index=False)
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+
+def _write_frame(df: Any, out: Path) -> None:
+    if out.suffix.lower() == ".parquet":
+        df.attrs = {k: (v if not isinstance(v, dict) else dict(v)) for k, v in df.attrs.items()}
+        with atomic_write(out, "wb") as fh:
+            df.to_parquet(fh, index=False)
+    else:
+        with atomic_write(out, "w") as fh:
+            df.to_csv(fh, index=False)
 
 
 def _simulate_batch(args: argparse.Namespace, eqs: Any, t_end: float, out: Path | None) -> int:
     from bg_core.batch import run_batch_file
 
-    s = run_batch_file(eqs, args.batch, t_end, out, points=args.points, rtol=args.rtol,
-                       atol=args.atol, method=args.method)
+    try:
+        s = run_batch_file(eqs, args.batch, t_end, out, points=args.points, rtol=args.rtol,
+                           atol=args.atol, method=args.method)
+    except OSError as err:
+        if isinstance(err, OutputError) or out is None:
+            raise
+        raise OutputError(f"--out {out}: cannot write it ({err.strerror or err}); the "
+                          "batch results are lost") from None
     failed = s["failed"]
     if args.format == "json":
         emit(s)
@@ -240,7 +259,7 @@ def _draw(args: argparse.Namespace) -> int:
 
     out = check_out_path(args.out, (".png", ".svg"))
     bg, ca = _causal(args.model)
-    draw_bond_graph(bg, ca, out)
+    write_output(out, lambda target: draw_bond_graph(bg, ca, target))
     say(f"bond graph of {bg.name!r} ({len(bg.elements)} elements, {len(bg.bonds)} bonds) "
         f"written to {out}")
     return 0
