@@ -152,6 +152,9 @@ def check_output_path(path: str | os.PathLike[str], what: str = "--out") -> Path
         st = os.stat(p)
     except FileNotFoundError:
         st = None
+    except NotADirectoryError:
+        raise OutputError(f"{what} {path}: its folder {str(p.parent)!r} is not a folder") \
+            from None
     except OSError as err:
         raise OutputError(f"{what} {path}: cannot use it ({err.strerror})") from None
     if st is not None and stat.S_ISDIR(st.st_mode):
