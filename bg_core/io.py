@@ -420,6 +420,7 @@ class _Loader:
             names = self._scope(scope, {k: v for k, v in all_syms.items()
                                         if k in bg.parameters or k in resolved or k == "t"})
             expr = self._expr(spec["expr"], names, w)
+            self._constant(expr, w)
             bg.add_input(Input(name, expr, spec.get("unit"), str(spec["expr"]),
                                bool(spec.get("known", True))))
         for name, (p, spec, w) in flat.elements.items():
