@@ -36,7 +36,12 @@ from bg_core.elements import ELEMENT_SPECS, LAW_SYMBOLS, Input, Law, Sensor, mak
 from bg_core.exceptions import BondError, BondGraphError, ModelFileError
 from bg_core.expressions import RESERVED_NAMES, constant_value, parse_expression
 from bg_core.graph import BondGraph
-from bg_core.limits import check_toml_data, check_toml_text, read_text_file
+from bg_core.limits import (
+    MAX_MODEL_FILE_BYTES,
+    check_toml_data,
+    check_toml_text,
+    read_text_file,
+)
 from bg_core.types import ElementKind, Parameter, Port
 
 __all__ = [
@@ -600,6 +605,9 @@ def loads_model(text: str, *, name: str = "<string>",
     >>> [str(b) for b in bg.bonds]
     ['b1: E -> R']
     """
+    if isinstance(text, str) and len(text) > MAX_MODEL_FILE_BYTES:
+        raise ModelFileError(f"{name}: the model text is {len(text)} characters, more than "
+                             f"the {MAX_MODEL_FILE_BYTES} allowed")
     return _load(_parse_toml(text, name), None, name, library)
 
 

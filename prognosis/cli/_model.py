@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import copy
 import math
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from bg_core.exceptions import DataError, OutputError, SimulationError
+from bg_core.exceptions import BondGraphError, DataError, OutputError, SimulationError
 from bg_core.fileio import atomic_write
 from bg_core.limits import MAX_POINTS, check_csv_table, check_time_span, check_tolerance
 from prognosis.cli._common import (
@@ -67,11 +70,28 @@ def register(sub: Any) -> None:
     p.set_defaults(func=_draw)
 
 
+@contextlib.contextmanager
+def _naming(path: str) -> Iterator[None]:
+    """Prefix the model file to errors of the analysis (causality, equations, solver)."""
+    try:
+        yield
+    except BondGraphError as err:
+        msg = str(err)
+        if path in msg:
+            raise
+        new = copy.copy(err)
+        new.args = (f"{path}: {msg}", *err.args[1:])
+        if isinstance(new, SimulationError):
+            new.message = new.args[0]
+        raise new from None
+
+
 def _causal(path: str, derivative: bool = False) -> tuple[Any, Any]:
     from bg_core.causality import assign_causality
 
     bg = load_model_arg(path)
-    return bg, assign_causality(bg, "derivative" if derivative else "integral")
+    with _naming(path):
+        return bg, assign_causality(bg, "derivative" if derivative else "integral")
 
 
 def _check(args: argparse.Namespace) -> int:
@@ -84,7 +104,8 @@ def _check(args: argparse.Namespace) -> int:
         states = [n for n, f in ca.storage.items() if f.value == "integral"]
         loops = []
     else:
-        eqs = derive_state_equations(bg, ca)
+        with _naming(args.model):
+            eqs = derive_state_equations(bg, ca)
         states = [x.name for x in eqs.states]
         loops = [{"elements": list(lp.elements), "variables": list(lp.variables),
                   "linear": lp.linear, "solved": lp.solved} for lp in eqs.algebraic_loops]
@@ -111,25 +132,39 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _equations(args: argparse.Namespace) -> int:
-    from bg_core.equations import derive_state_equations, to_latex
-    from bg_core.io import equations_to_json
+    from bg_core.equations import derive_state_equations
 
     bg, ca = _causal(args.model)
-    eqs = derive_state_equations(bg, ca)
-    if args.format == "json":
-        say(equations_to_json(eqs))
-    elif args.format == "latex":
-        say(to_latex(eqs))
-    else:
-        units = dict(zip((x.name for x in eqs.states), eqs.state_units, strict=True))
-        for i, x in enumerate(eqs.states):
-            u = f"  [{units[x.name]}]" if units[x.name] else ""
-            say(f"d({x.name})/dt = {eqs.rhs[i, 0]}{u}")
-        for i, y in enumerate(eqs.outputs):
-            say(f"{y} = {eqs.out[i, 0]}")
-        if eqs.derivative_storage:
-            say(f"# folded in (derivative causality): {', '.join(eqs.derivative_storage)}")
+    with _naming(args.model):
+        eqs = derive_state_equations(bg, ca)
+    try:
+        lines = _equation_lines(eqs, args.format)
+    except ValueError as err:  # Python's limit on printing long integers
+        raise DataError(f"{args.model}: the equations hold a number too long to print "
+                        f"({' '.join(str(err).split())[:80]})") from None
+    for line in lines:
+        say(line)
     return 0
+
+
+def _equation_lines(eqs: Any, fmt: str) -> list[str]:
+    from bg_core.equations import to_latex
+    from bg_core.io import equations_to_json
+
+    if fmt == "json":
+        return [equations_to_json(eqs)]
+    if fmt == "latex":
+        return [to_latex(eqs)]
+    lines = []
+    units = dict(zip((x.name for x in eqs.states), eqs.state_units, strict=True))
+    for i, x in enumerate(eqs.states):
+        u = f"  [{units[x.name]}]" if units[x.name] else ""
+        lines.append(f"d({x.name})/dt = {eqs.rhs[i, 0]}{u}")
+    for i, y in enumerate(eqs.outputs):
+        lines.append(f"{y} = {eqs.out[i, 0]}")
+    if eqs.derivative_storage:
+        lines.append(f"# folded in (derivative causality): {', '.join(eqs.derivative_storage)}")
+    return lines
 
 
 def _parse_sets(items: list[str]) -> dict[str, float]:
@@ -172,11 +207,13 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.batch:
         check_csv_table(args.batch, f"--batch {args.batch}")
     bg, ca = _causal(args.model)
-    eqs = derive_state_equations(bg, ca)
+    with _naming(args.model):
+        eqs = derive_state_equations(bg, ca)
     if args.batch:
         return _simulate_batch(args, eqs, t_end, out)
-    res = simulate(eqs, t_end, n_points=args.points, params=sets, method=args.method,
-                   rtol=rtol, atol=atol)
+    with _naming(args.model):
+        res = simulate(eqs, t_end, n_points=args.points, params=sets, method=args.method,
+                       rtol=rtol, atol=atol)
     df = res.to_frame()
     if out is not None:
         write_output(out, lambda target: _write_frame(df, target))

@@ -405,6 +405,31 @@ def test_fifo_model_through_the_real_cli_does_not_block(tmp_path):
     assert "not a regular file" in proc.stderr and "Traceback" not in proc.stderr
 
 
+def test_analysis_errors_name_the_model_file(capsys, tmp_path):
+    f = tmp_path / "conflict.toml"
+    f.write_text('bonds = ["E1 -> j", "E2 -> j", "j -> R"]\n[elements]\n'
+                 'E1 = { type = "Se", effort = 1 }\nE2 = { type = "Se", effort = 2 }\n'
+                 'j = { type = "0" }\nR = { type = "R", r = 1 }\n')
+    code, err = _cli(capsys, "check", str(f))
+    assert code == 2 and err.startswith(f"error: {f}: ") and err.count("\n") == 1, err
+
+
+def test_equations_too_long_to_print_is_exit_2(capsys, monkeypatch):
+    import prognosis.cli._model as model_cli
+
+    def too_long(*_a):
+        raise ValueError("Exceeds the limit (4300 digits) for integer string conversion")
+
+    monkeypatch.setattr(model_cli, "_equation_lines", too_long)
+    code, err = _cli(capsys, "equations", "dc_motor")
+    assert code == 2 and "a number too long to print" in err and err.count("\n") == 1
+
+
+def test_model_text_size_is_bounded():
+    with pytest.raises(ModelFileError, match="more than the 4194304 allowed"):
+        loads_model("#" * 5_000_000, name="m.toml")
+
+
 def test_every_error_raised_here_is_a_bond_graph_error():
     for cls in (ModelFileError, ExpressionError, SimulationError, DataError, OutputError):
         assert issubclass(cls, BondGraphError)
