@@ -211,6 +211,22 @@ def _number(v: sympy.Expr | float) -> sympy.Expr:
     return v
 
 
+_POSITIVE = {(ElementKind.I, "i"), (ElementKind.C, "c")}
+_UNDEFINED = (sympy.zoo, sympy.nan, sympy.oo, -sympy.oo)
+
+
+def _check_constant(name: str, kind: ElementKind, key: str, v: sympy.Expr) -> None:
+    """A constant key must be real and finite; an inertance or compliance positive."""
+    if not isinstance(v, sympy.Basic) or v.free_symbols:
+        return
+    if v.has(*_UNDEFINED, sympy.I) or v.is_real is False:
+        raise ElementError(f"element {name!r}, key {key!r}: expected a real finite value, "
+                           f"found {v}")
+    if (kind, key) in _POSITIVE and v.is_nonpositive:
+        raise ElementError(f"element {name!r}, key {key!r}: expected a positive value, "
+                           f"found {v}")
+
+
 def make_element(
     name: str,
     kind: ElementKind | str,
@@ -248,7 +264,9 @@ def make_element(
     Raises
     ------
     ElementError
-        On an unknown kind, unknown or missing keys, or a malformed field.
+        On an unknown kind, unknown or missing keys, a malformed field, a constant key
+        that is not real and finite, or a constant inertance ``i`` or compliance ``c``
+        that is not positive.
 
     Examples
     --------
@@ -299,6 +317,8 @@ def make_element(
     if k in (ElementKind.TF, ElementKind.GY, ElementKind.MTF, ElementKind.MGY):
         ports = ("1", "2")
     clean = {key: _number(v) for key, v in exprs.items()}
+    for key, v in clean.items():
+        _check_constant(name, k, key, v)
     return Element(name, k, MappingProxyType(dict(clean)), law, tuple(ports), matrix, unit)
 
 

@@ -198,6 +198,17 @@ def test_storage_elements_need_positive_constants(old, new, match):
         loads_model(GOOD.replace(old, new), name="m.toml")
 
 
+@pytest.mark.parametrize("kind, key, value", [
+    ("I", "i", 0), ("C", "c", -1.0), ("R", "r", math.nan), ("R", "r", math.inf),
+])
+def test_make_element_refuses_bad_constants(kind, key, value):
+    from bg_core.elements import make_element
+    from bg_core.exceptions import ElementError
+
+    with pytest.raises(ElementError, match=rf"element 'X', key '{key}': expected a"):
+        make_element("X", kind, **{key: value})
+
+
 def test_capacitance_must_be_positive():
     text = GOOD.replace('L = { type = "I", i = "Lv" }', 'L = { type = "C", c = "-Lv" }')
     with pytest.raises(ModelFileError, match="key 'c': expected a positive value"):
