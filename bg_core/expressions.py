@@ -35,7 +35,7 @@ MAX_UNARY_CHAIN = 16
 MAX_CONSTANT_DIGITS = 300
 _MAX_DEPTH = MAX_EXPRESSION_DEPTH
 _MAX_BITS = int(MAX_CONSTANT_DIGITS * math.log2(10))
-_UNARY_RUN = re.compile(r"(?:[-+~]\s*){%d,}" % (MAX_UNARY_CHAIN + 2))
+_UNARY_RUN = re.compile(r"(?:[-+~]\s*){" + str(MAX_UNARY_CHAIN + 2) + ",}")
 
 
 def _sign(x: sympy.Expr) -> sympy.Expr:
@@ -245,7 +245,8 @@ def constant_value(expr: sympy.Expr, where: str) -> float | None:
     >>> constant_value(sympy.exp(sympy.Integer(1000)), "element 'R'")
     Traceback (most recent call last):
     ...
-    bg_core.exceptions.ExpressionError: element 'R': the value exp(1000) is not a finite floating-point number
+    bg_core.exceptions.ExpressionError: element 'R': the value exp(1000) is not a finite \
+floating-point number
     """
     if expr.free_symbols:
         return None

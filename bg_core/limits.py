@@ -153,7 +153,7 @@ def _check_stat(st: os.stat_result, name: str, where: str, max_bytes: int, what:
                     f"allowed for a {what}")
 
 
-_TOKEN = re.compile(r'"""|\'\'\'|"|\'|#|[\[\]{}]|[0-9][0-9_]{%d,}' % MAX_INTEGER_DIGITS)
+_TOKEN = re.compile(r'"""|\'\'\'|"|\'|#|[\[\]{}]|[0-9][0-9_]{' + str(MAX_INTEGER_DIGITS) + ",}")
 _BASIC_ML_END = re.compile(r'(?s)(?:\\.|[^\\])*?"""')
 _BASIC_END = re.compile(r'(?:\\.|[^"\\\n])*"')
 

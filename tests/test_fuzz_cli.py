@@ -192,7 +192,8 @@ _MUTATIONS = (_delete_line, _duplicate_line, _swap_lines, _truncate, _number, _n
 
 
 _CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
-_POISON_VALUE = re.compile(r"(?:=|,|\[)\s*(?:nan|[-+]?inf|[-+]?1e400|[-+]?\d{101,})\s*(?:[,}\]#]|$)")
+_POISON_VALUE = re.compile(
+    r"(?:=|,|\[)\s*(?:nan|[-+]?inf|[-+]?1e400|[-+]?\d{101,})\s*(?:[,}\]#]|$)")
 
 
 def certainly_invalid(text: str) -> bool:
