@@ -329,7 +329,7 @@ class _Builder:
         if isinstance(node, ast.UnaryOp):
             operand = self.build(node.operand, d)
             if isinstance(node.op, ast.USub):
-                return -operand  # type: ignore[no-any-return]
+                return -operand
             if isinstance(node.op, ast.UAdd):
                 return operand
             if isinstance(node.op, ast.Not):
