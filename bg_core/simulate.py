@@ -22,7 +22,7 @@ import sympy
 
 from bg_core.equations import T, StateEquations
 from bg_core.exceptions import BondGraphError, SimulationError
-from bg_core.limits import MAX_RHS_EVALUATIONS, check_time_span, check_tolerance
+from bg_core.limits import MAX_POINTS, MAX_RHS_EVALUATIONS, check_time_span, check_tolerance
 
 __all__ = [
     "NumericModel",
@@ -436,6 +436,9 @@ def simulate(
         te = np.linspace(t_start, t_end, n_points)
     else:
         te = np.asarray(t_eval, dtype=float)
+        if te.size > MAX_POINTS:
+            raise SimulationError(f"{where}: t_eval has {te.size} samples, more than the "
+                                  f"{MAX_POINTS} allowed (MAX_POINTS)")
         if te.ndim != 1 or te.size == 0 or np.any(np.diff(te) <= 0) or te[0] < t_start \
                 or te[-1] > t_end:
             raise SimulationError(

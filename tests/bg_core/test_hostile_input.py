@@ -269,6 +269,13 @@ def test_bad_solver_options_are_refused_before_work(dc_eqs, kwargs, match):
         simulate(dc_eqs, 1.0, **kwargs)
 
 
+def test_too_many_sample_times_are_refused(dc_eqs):
+    import numpy as np
+
+    with pytest.raises(SimulationError, match="more than the 1000000 allowed"):
+        simulate(dc_eqs, 1.0, t_eval=np.linspace(0, 1, MAX_POINTS + 1))
+
+
 @pytest.mark.parametrize("t_end", [1e-300, 5e-324])
 def test_vanishing_time_span_is_refused(dc_eqs, t_end):
     with pytest.raises(SimulationError, match="shorter than the 1e-100 s allowed"):
