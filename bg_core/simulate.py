@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import sympy
 
-from bg_core.equations import T, StateEquations
+from bg_core.equations import StateEquations, T
 from bg_core.exceptions import BondGraphError, SimulationError
 from bg_core.limits import MAX_POINTS, MAX_RHS_EVALUATIONS, check_time_span, check_tolerance
 
