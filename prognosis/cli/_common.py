@@ -14,6 +14,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from bg_core import fileio
 from bg_core.exceptions import BondGraphError, DataError, ModelFileError, OutputError
 from bg_core.fileio import temporary_path
 
@@ -316,9 +317,7 @@ def atomic_write_text(path: Path, text: str) -> None:
     text : str
         Content.
     """
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    fileio.atomic_write_text(path, text)
 
 
 __all__.append("atomic_write_text")
