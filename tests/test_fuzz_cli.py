@@ -478,3 +478,38 @@ def test_expression_parser_on_deep_operator_soup(tokens: list[str]) -> None:
     except BondGraphError as err:
         assert isinstance(err, ExpressionError) and "\n" not in str(err)
     assert time.perf_counter() - t0 < 2.0
+
+
+def _nested_powers(levels: int, base: str, exponent: str) -> str:
+    text = base
+    for _ in range(levels):
+        text = f"({text})**{exponent}"
+    return text
+
+
+_REPEATED = st.one_of(
+    st.builds(lambda op, n: op * n + "x", st.sampled_from(["-", "+", "~", "- ", "not "]),
+              st.integers(1, 990)),
+    st.builds(lambda n: "(" * n + "x" + ")" * n, st.integers(1, 1990)),
+    st.builds(lambda f, n: f"{f}(" * n + "x" + ")" * n, st.sampled_from(["sin", "exp", "abs"]),
+              st.integers(1, 700)),
+    st.builds(_nested_powers, st.integers(1, 8), st.sampled_from(["9", "10", "2", "0.5", "x",
+                                                                   "1/3", "-7", "1e300"]),
+              st.sampled_from(["2", "63", "64", "-64", "0.5", "x"])),
+    st.builds(lambda op, n: op.join(["9"] * n), st.sampled_from(["**", "*", "+", "/"]),
+              st.integers(2, 1300)),
+)
+
+
+@settings(max_examples=120, deadline=None)
+@given(_REPEATED)
+def test_expression_parser_on_repeated_structures(text: str) -> None:
+    """Long chains of one construct: unary signs, brackets, calls, powers of constants."""
+    t0 = time.perf_counter()
+    try:
+        expr = parse_expression(text, {"x": sympy.Symbol("x")}, where="e")
+    except BondGraphError as err:
+        assert isinstance(err, ExpressionError) and "\n" not in str(err)
+    else:
+        assert len(str(expr)) < 100_000
+    assert time.perf_counter() - t0 < 2.0
