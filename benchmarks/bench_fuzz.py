@@ -8,7 +8,9 @@ on mutated files that load).  Prints the counts of tracebacks, exit codes other 
 and 2, messages on more than one line or not naming the file, runs over the time limit,
 exit 0 on files that cannot be valid, and the slowest case.
 
-Run: python benchmarks/bench_fuzz.py [--cases 10000] [--subprocess 50] [--seed 1]
+An in-process run is interrupted after three times the limit and counted as a hang.
+
+Run: python benchmarks/bench_fuzz.py [--cases 10000] [--subprocess 30] [--seed 1]
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ def _kind(problem: str) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", type=int, default=10_000)
-    ap.add_argument("--subprocess", type=int, default=50)
+    ap.add_argument("--subprocess", type=int, default=30)
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args()
     corpus = tuple(sorted(str(p.relative_to(DATA)) for sub in ("models", "capsules")
@@ -62,7 +64,7 @@ def main() -> None:
         t0 = time.perf_counter()
         loads: list[Case] = []
         for k, case in enumerate(cases):
-            res = run_in_process([case.command, str(case.path)])
+            res = run_in_process([case.command, str(case.path)], timeout=3 * LIMIT)
             codes[res.code] += 1
             if res.code == 0 and len(loads) < 5:
                 loads.append(case)
@@ -73,7 +75,8 @@ def main() -> None:
                 slowest = (res.seconds, f"{case.path.name} (seed {case.seed}, from "
                                         f"{case.base}, {case.command})")
             if (k + 1) % 1000 == 0:
-                print(f"  {k + 1} cases, {time.perf_counter() - t0:.0f} s", flush=True)
+                print(f"  {k + 1} cases, {time.perf_counter() - t0:.0f} s; findings so far "
+                      f"{dict(kinds)}; slowest {slowest[0]:.1f} s ({slowest[1]})", flush=True)
         wall = time.perf_counter() - t0
         print(f"in-process: {len(cases)} runs in {wall:.0f} s "
               f"({wall / len(cases) * 1e3:.1f} ms each); exit codes "

@@ -10,6 +10,7 @@ sympy expression directly.  Nothing is evaluated, imported or called on the way,
 from __future__ import annotations
 
 import ast
+import cmath
 import keyword
 import math
 import re
@@ -217,8 +218,13 @@ def _check_text(src: str, where: str) -> None:
                               f"{MAX_UNARY_CHAIN} allowed")
 
 
-def constant_value(expr: sympy.Expr, where: str) -> float | None:
-    """The value of an expression without free symbols, checked real and finite.
+def constant_value(expr: sympy.Expr, where: str,
+                   values: Mapping[sympy.Basic, float] | None = None) -> float | None:
+    """The value of an expression at given symbol values, checked real and finite.
+
+    The value is computed in floating point, node by node, without sympy's arbitrary
+    precision (which can take hours on ``exp(exp(exp(100)))``) and without substituting
+    into the expression (which makes sympy evaluate comparisons of huge constants).
 
     Parameters
     ----------
@@ -226,11 +232,14 @@ def constant_value(expr: sympy.Expr, where: str) -> float | None:
         The expression.
     where : str
         Prefix of error messages.
+    values : mapping of sympy.Symbol to float, optional
+        Values of symbols (the nominal parameters).
 
     Returns
     -------
     float or None
-        The value, or None if the expression still has free symbols.
+        The value, or None if the expression uses a symbol without a value (a state, an
+        input, ``t``) or a construct this evaluation does not cover.
 
     Raises
     ------
@@ -248,19 +257,126 @@ def constant_value(expr: sympy.Expr, where: str) -> float | None:
     bg_core.exceptions.ExpressionError: element 'R': the value exp(1000) is not a finite \
 floating-point number
     """
-    if expr.free_symbols:
+    v = _numeric(expr, values or {}, {})
+    if v is None:
         return None
-    try:
-        v = complex(expr.evalf(17))
-    except (TypeError, ValueError, ArithmeticError):
-        raise ExpressionError(f"{where}: the value {_short(expr)} is not a number") from None
-    if v.imag != 0:
-        raise ExpressionError(f"{where}: the value {_short(expr)} is complex ({v}), "
+    if isinstance(v, complex) and abs(v.imag) > 1e-12 * max(1.0, abs(v.real)):
+        if not (math.isfinite(v.real) and math.isfinite(v.imag)):
+            raise ExpressionError(f"{where}: the value {_short(expr)} is not a finite "
+                                  "floating-point number")
+        raise ExpressionError(f"{where}: the value {_short(expr)} is complex ({v:.6g}), "
                               "expected a real number")
-    if not math.isfinite(v.real):
+    r = v.real if isinstance(v, complex) else float(v)
+    if not math.isfinite(r):
         raise ExpressionError(f"{where}: the value {_short(expr)} is not a finite "
                               "floating-point number")
-    return v.real
+    return r
+
+
+_Num = int | float | complex
+_CMATH: Mapping[type, Callable[[complex], complex]] = {
+    sympy.exp: cmath.exp, sympy.log: cmath.log, sympy.sin: cmath.sin, sympy.cos: cmath.cos,
+    sympy.tan: cmath.tan, sympy.asin: cmath.asin, sympy.acos: cmath.acos,
+    sympy.atan: cmath.atan, sympy.sinh: cmath.sinh, sympy.cosh: cmath.cosh,
+    sympy.tanh: cmath.tanh,
+}
+_RELATIONS: Mapping[type, Callable[[float, float], bool]] = {
+    sympy.StrictGreaterThan: lambda a, b: a > b, sympy.GreaterThan: lambda a, b: a >= b,
+    sympy.StrictLessThan: lambda a, b: a < b, sympy.LessThan: lambda a, b: a <= b,
+    sympy.Eq: lambda a, b: a == b, sympy.Ne: lambda a, b: a != b,
+}
+
+
+def _real(v: _Num) -> float:
+    return v.real if isinstance(v, complex) else float(v)
+
+
+def _numeric(e: sympy.Basic, values: Mapping[sympy.Basic, float],
+             memo: dict[sympy.Basic, _Num | None]) -> _Num | None:
+    """Floating-point value of a sympy tree (inf on overflow), or None if unknown."""
+    if e in memo:
+        return memo[e]
+    v: _Num | None
+    try:
+        v = _numeric_node(e, values, memo)
+    except (OverflowError, ZeroDivisionError):
+        v = math.inf
+    except (ValueError, TypeError):
+        v = math.nan
+    memo[e] = v
+    return v
+
+
+def _numeric_node(e: sympy.Basic, values: Mapping[sympy.Basic, float],
+                  memo: dict[sympy.Basic, _Num | None]) -> _Num | None:
+    if e in values:
+        return float(values[e])
+    if isinstance(e, sympy.Integer):
+        return int(e)
+    if isinstance(e, sympy.Number):
+        if e in (sympy.oo, -sympy.oo, sympy.zoo):
+            return math.inf
+        if e is sympy.nan:
+            return math.nan
+        return float(e)
+    if e is sympy.pi:
+        return math.pi
+    if e is sympy.E:
+        return math.e
+    if e is sympy.I:
+        return 1j
+    if e is sympy.true or e is sympy.false:
+        return 1 if e is sympy.true else 0
+    if isinstance(e, sympy.Symbol):
+        return None
+    args = [_numeric(a, values, memo) for a in e.args] \
+        if not isinstance(e, sympy.Piecewise) else None
+    if args is not None and any(a is None for a in args):
+        return None
+    vals: list[_Num] = args or []  # type: ignore[assignment]
+    if isinstance(e, sympy.Add):
+        return sum(vals)
+    if isinstance(e, sympy.Mul):
+        out: _Num = 1
+        for a in vals:
+            out = out * a
+        return out
+    if isinstance(e, sympy.Pow):
+        b, x = vals
+        if isinstance(b, complex) or isinstance(x, complex) or (_real(b) < 0 and not
+                                                                 isinstance(x, int)):
+            return complex(b) ** complex(x)
+        return float(b) ** x if isinstance(x, int) and abs(x) > 64 else b ** x
+    if e.func in _CMATH:
+        return _CMATH[e.func](complex(vals[0]))
+    if isinstance(e, sympy.Abs):
+        return abs(vals[0])
+    if isinstance(e, sympy.sign):
+        r = _real(vals[0])
+        return (r > 0) - (r < 0)
+    if isinstance(e, sympy.Min):
+        return min(_real(a) for a in vals)
+    if isinstance(e, sympy.Max):
+        return max(_real(a) for a in vals)
+    if isinstance(e, sympy.atan2):
+        return math.atan2(_real(vals[0]), _real(vals[1]))
+    if type(e) in _RELATIONS:
+        return 1 if _RELATIONS[type(e)](_real(vals[0]), _real(vals[1])) else 0
+    if isinstance(e, sympy.And):
+        return 1 if all(_real(a) != 0 for a in vals) else 0
+    if isinstance(e, sympy.Or):
+        return 1 if any(_real(a) != 0 for a in vals) else 0
+    if isinstance(e, sympy.Not):
+        return 0 if _real(vals[0]) != 0 else 1
+    if isinstance(e, sympy.Piecewise):
+        for expr, cond in e.args:
+            c = _numeric(cond, values, memo)
+            if c is None:
+                return None
+            if _real(c) != 0:
+                return _numeric(expr, values, memo)
+        return math.nan
+    return None
 
 
 def _short(expr: sympy.Basic) -> str:
@@ -295,6 +411,7 @@ class _Builder:
         self.symbols = symbols
         self.where = where
         self.text = text
+        self.memo: dict[sympy.Basic, _Num | None] = {}
 
     def fail(self, what: str) -> ExpressionError:
         return ExpressionError(f"{self.where}: {what}")
@@ -329,7 +446,7 @@ class _Builder:
         if isinstance(node, ast.UnaryOp):
             operand = self.build(node.operand, d)
             if isinstance(node.op, ast.USub):
-                return -operand
+                return self._bounded(-operand)
             if isinstance(node.op, ast.UAdd):
                 return operand
             if isinstance(node.op, ast.Not):
@@ -410,6 +527,18 @@ class _Builder:
         if _bits(_coeff(x)) > _MAX_BITS:
             raise self.fail(f"a constant larger than 1e{MAX_CONSTANT_DIGITS} or smaller than "
                             f"1e-{MAX_CONSTANT_DIGITS} in {self._shown()}")
+        if isinstance(x, sympy.Basic) and not isinstance(x, sympy.Number) \
+                and not x.free_symbols:
+            # A constant subexpression: bound its value in floating point before sympy
+            # compares it or feeds it to a function (exp(exp(exp(100))) > 1 never ends).
+            v = _numeric(x, {}, self.memo)
+            if v is not None:
+                size = abs(v)
+                if math.isnan(size) or size > 10.0**MAX_CONSTANT_DIGITS:
+                    what = "that is undefined (nan)" if math.isnan(size) else \
+                        "beyond the floating-point range" if math.isinf(size) else \
+                        f"larger than 1e{MAX_CONSTANT_DIGITS}"
+                    raise self.fail(f"a constant {what} ({_short(x)}) in {self._shown()}")
         return x
 
     def _shown(self) -> str:

@@ -417,7 +417,7 @@ class _Loader:
 
         for name in derived:
             resolve(name, ())
-        self._values = {sympy.Symbol(n): sympy.Float(q.value) for n, q in bg.parameters.items()}
+        self._values = {sympy.Symbol(n): float(q.value) for n, q in bg.parameters.items()}
         for name, expr in resolved.items():
             self._constant(expr, derived[name][1] + ", key 'expr'")
         all_syms = {**base_syms, **{k: v for k, v in resolved.items()}}
@@ -447,7 +447,7 @@ class _Loader:
         """The value of an expression at the nominal parameters, if it has no other symbol."""
         values = getattr(self, "_values", {})
         try:
-            return constant_value(expr.xreplace(values) if values else expr, where)
+            return constant_value(expr, where, values)
         except BondGraphError as err:
             raise type(err)(str(err)) from None
 

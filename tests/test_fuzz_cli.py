@@ -279,13 +279,24 @@ class Outcome:
     traceback: str | None = None
 
 
-def run_in_process(argv: Sequence[str]) -> Outcome:
+class _Hang(BaseException):
+    """Raised by the alarm when an in-process run exceeds its time limit."""
+
+
+def _alarm(_signum: int, _frame: object) -> None:
+    raise _Hang
+
+
+def run_in_process(argv: Sequence[str], timeout: float | None = None) -> Outcome:
     """Run the command line's ``main()`` in this process, capturing its output.
 
     Parameters
     ----------
     argv : sequence of str
         The arguments.
+    timeout : float, optional
+        Seconds after which the run is interrupted (by ``SIGALRM``, main thread only) and
+        reported with code -9, as a hang.
 
     Returns
     -------
@@ -293,6 +304,7 @@ def run_in_process(argv: Sequence[str]) -> Outcome:
         Exit code, stderr, wall time, and the traceback of any exception that escaped
         ``main()`` (which the command line would have printed).
     """
+    import signal
     import traceback
 
     from prognosis.cli import main
@@ -301,11 +313,23 @@ def run_in_process(argv: Sequence[str]) -> Outcome:
     t0 = time.perf_counter()
     tb = None
     code = 1
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(list(argv))
-        except BaseException:  # noqa: BLE001 - a fuzzing finding, reported by the caller
-            tb = traceback.format_exc()
+    old = signal.signal(signal.SIGALRM, _alarm) if timeout else None
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                if timeout:
+                    signal.setitimer(signal.ITIMER_REAL, timeout)
+                code = main(list(argv))
+            except _Hang:
+                code = -9
+            except BaseException:  # noqa: BLE001 - a fuzzing finding, reported by the caller
+                tb = traceback.format_exc()
+            finally:
+                if timeout:
+                    signal.setitimer(signal.ITIMER_REAL, 0)
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGALRM, old)
     return Outcome(code, err.getvalue(), time.perf_counter() - t0, tb)
 
 
@@ -388,7 +412,7 @@ def test_mutated_models_in_process(corpus: list[Case]) -> None:
     found: list[str] = []
     codes = {0: 0, 2: 0}
     for case in corpus:
-        res = run_in_process([case.command, str(case.path)])
+        res = run_in_process([case.command, str(case.path)], timeout=IN_PROCESS_LIMIT * 3)
         codes[res.code] = codes.get(res.code, 0) + 1
         found += problems(case, res, IN_PROCESS_LIMIT)
     assert not found, "\n".join(found[:20])

@@ -174,9 +174,27 @@ def test_undefined_constants_are_refused_at_load(text, what):
     assert str(exc.value).startswith("m.toml: element 'R', key 'r'")
 
 
-def test_values_that_overflow_at_evaluation_are_refused():
-    with pytest.raises(ExpressionError, match="not a finite floating-point number"):
-        loads_model(GOOD.replace('r = "Rv"', 'r = "exp(1000)*Rv"'), name="m.toml")
+@pytest.mark.parametrize("text", [
+    "exp(1000)*Rv", "exp(exp(exp(100)))", "min(exp(exp(exp(100))), 1)",
+    "exp(exp(exp(100))) > 1", "step(1 - exp(exp(exp(100))))",
+])
+def test_values_that_overflow_at_evaluation_are_refused_quickly(text):
+    t0 = time.perf_counter()
+    with pytest.raises(ExpressionError, match="beyond the floating-point range"):
+        loads_model(GOOD.replace('r = "Rv"', f'r = "{text}"'), name="m.toml")
+    assert time.perf_counter() - t0 < 1
+
+
+def test_overflow_through_parameter_values_is_refused_quickly():
+    t0 = time.perf_counter()
+    text = GOOD.replace("Rv = 1.0", "Rv = 100.0").replace('i = "Lv"',
+                                                          'i = "Lv*exp(exp(exp(Rv)))"')
+    with pytest.raises(ExpressionError, match="key 'i': the value .* is not a finite"):
+        loads_model(text, name="m.toml")
+    text = GOOD.replace("Rv = 1.0", "Rv = 100.0").replace(
+        'i = "Lv"', 'i = "where(exp(exp(exp(Rv))) > 1, Lv, 1)"')
+    loads_model(text, name="m.toml")  # its value is Lv: comparing never evaluates sympy
+    assert time.perf_counter() - t0 < 2
 
 
 # -- values --------------------------------------------------------------------------
