@@ -616,7 +616,12 @@ def _load(data: dict[str, Any], path: Path | None, where: str,
     lib = [Path(x) for x in library] + [CAPSULE_DIR]
     loader = _Loader(lib)
     try:
-        loader.collect(data, path, where, "", {}, {}, "", 0)
+        try:
+            loader.collect(data, path, where, "", {}, {}, "", 0)
+        except OSError as err:  # a capsule name the file system refuses (too long, ...)
+            name = f" {str(err.filename)[:80]!r}" if err.filename else ""
+            raise _fail(where, f"cannot look up a capsule{name}: "
+                               f"{err.strerror or err}") from None
         bg = loader.build()
         bg.validate()
     except BondGraphError as err:

@@ -264,6 +264,13 @@ def test_submodel_tables_must_be_tables(tmp_path, key, value, found):
     assert str(exc.value).startswith(str(m))
 
 
+def test_capsule_name_too_long_for_the_file_system(tmp_path):
+    m = tmp_path / "m.toml"
+    m.write_text(f'[submodels.m]\ncapsule = "{"(" * 300}x{")" * 300}"\n')
+    with pytest.raises(ModelFileError, match="cannot look up a capsule .*File name too long"):
+        load_model(m)
+
+
 # -- simulation ----------------------------------------------------------------------
 
 def test_first_step_solver_failure_is_a_failed_result(dc_eqs):
