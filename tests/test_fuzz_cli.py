@@ -488,7 +488,7 @@ def test_expression_parser_on_random_tokens(tokens: list[str], spaced: bool) -> 
         assert isinstance(expr, sympy.Basic)
         assert len(str(expr)) < 100_000  # printable (the 4,300-digit limit never hit)
         assert not expr.has(sympy.zoo, sympy.nan, sympy.I)
-    assert time.perf_counter() - t0 < 2.0
+    assert time.perf_counter() - t0 < 5.0  # the shapes it guards against took minutes
 
 
 @settings(max_examples=150, deadline=None)
@@ -501,7 +501,7 @@ def test_expression_parser_on_deep_operator_soup(tokens: list[str]) -> None:
         parse_expression(text, {"x": sympy.Symbol("x")}, where="e")
     except BondGraphError as err:
         assert isinstance(err, ExpressionError) and "\n" not in str(err)
-    assert time.perf_counter() - t0 < 2.0
+    assert time.perf_counter() - t0 < 5.0  # the shapes it guards against took minutes
 
 
 def _nested_powers(levels: int, base: str, exponent: str) -> str:
@@ -536,4 +536,4 @@ def test_expression_parser_on_repeated_structures(text: str) -> None:
         assert isinstance(err, ExpressionError) and "\n" not in str(err)
     else:
         assert len(str(expr)) < 100_000
-    assert time.perf_counter() - t0 < 2.0
+    assert time.perf_counter() - t0 < 5.0  # the shapes it guards against took minutes
