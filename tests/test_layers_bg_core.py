@@ -31,6 +31,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("leaves", ("bg_core._version", "bg_core.exceptions", "bg_core.fileio")),
     # where the shipped data live (the installed package or the checkout)
     ("resources", ("bg_core.resources",)),
+    # named input limits and the checks that use them (files, TOML, simulation settings)
+    ("limits", ("bg_core.limits",)),
     ("types", ("bg_core.types",)),
     ("elements", ("bg_core.elements",)),
     ("graph", ("bg_core.graph",)),
