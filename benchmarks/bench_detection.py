@@ -494,7 +494,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         print("|---" * (len(DECISIONS) + 1) + "|")
         for case, row in rows.items():
             print(f"| {case} | " + " | ".join(_ci(*row[d]) for d in DECISIONS) + " |")
-        print(f"\ntoday's per-ARR false-alarm rate on held-out windows (configured 1 %): "
+        print("\ntoday's per-ARR false-alarm rate on held-out windows (configured 1 %): "
               + ", ".join(f"{n[4:]} {100 * v:.1f} %" for n, v in zip(H.ev.names, today_per_arr,
                                                                      strict=True)))
         print("\nleast-squares deviations (median relative deviation from the nominal "

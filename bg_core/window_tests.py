@@ -245,7 +245,8 @@ def block_means(r: Any, block: int) -> np.ndarray:
     m = x.shape[-1] // int(block) if block >= 1 else 0
     if m == 0:
         raise DataError(f"block_means: {x.shape[-1]} samples hold no block of {block}")
-    return x[..., : m * int(block)].reshape(*x.shape[:-1], m, int(block)).mean(axis=-1)
+    return np.asarray(x[..., : m * int(block)].reshape(*x.shape[:-1], m, int(block))
+                      .mean(axis=-1))
 
 
 # --------------------------------------------------------------------------- sequential tests
