@@ -19,7 +19,7 @@ The tests here look at a whole window instead:
   ``alpha`` whatever the correlation between residuals) or per statistic (Bonferroni).
 * :func:`estimate_parameter` and :func:`fit_window` -- least-squares estimates from an
   ARR that is linear in a parameter, ``r = a + theta*b``: ``theta_hat = -sum(a b)/sum(b^2)``
-  with its standard error (Isermann 2006, ch. 10: parameter-estimation residuals),
+  with its standard error (Isermann 2006, ch. 9: fault detection with parameter estimation),
   which gives the direction and the size of a parameter fault.
 
 Nothing here knows about bond graphs: the functions take residual arrays (time on the
@@ -31,11 +31,13 @@ Gauss-Newton linearisation otherwise): no symbolic or numerical derivative of da
 References
 ----------
 .. [1] M. Basseville, I. V. Nikiforov, *Detection of Abrupt Changes: Theory and
-   Application*, Prentice Hall 1993, sections 2.2 (CUSUM), 2.4 (GLR), 5.2 (ARL).
+   Application*, Prentice Hall 1993, ch. 2 (CUSUM and GLR algorithms) and ch. 5 (their
+   average run lengths).
 .. [2] R. Isermann, *Fault-Diagnosis Systems*, Springer 2006, ch. 10 (parity equations
-   with state-variable filters) and ch. 9 (parameter estimation).
-.. [3] D. Siegmund, *Sequential Analysis*, Springer 1985, p. 27 (approximation of the
-   CUSUM average run length).
+   with state-variable filters) and ch. 9 (fault detection with process-identification
+   methods).
+.. [3] D. Siegmund, *Sequential Analysis: Tests and Confidence Intervals*, Springer 1985
+   (approximation of the CUSUM average run length).
 """
 
 from __future__ import annotations
@@ -141,7 +143,7 @@ def state_variable_filter(x: Any, dt: float, omega: float, order: int = 2) -> np
 
     References
     ----------
-    .. [1] R. Isermann, *Fault-Diagnosis Systems*, Springer 2006, section 10.2
+    .. [1] R. Isermann, *Fault-Diagnosis Systems*, Springer 2006, ch. 10
        (state-variable filters).
 
     Examples
@@ -193,7 +195,7 @@ def window_statistics(r: Any, *, dt: float | None = None, omega: float | None = 
 
     References
     ----------
-    .. [1] R. Isermann, *Fault-Diagnosis Systems*, Springer 2006, section 10.2.
+    .. [1] R. Isermann, *Fault-Diagnosis Systems*, Springer 2006, ch. 10.
 
     Examples
     --------
@@ -281,7 +283,7 @@ def cusum(x: Any, *, drift: float, h: float | None = None, mu0: float = 0.0,
     With ``z = (x - mu0)/sigma``: ``g+_k = max(0, g+_{k-1} + z_k - drift/2)`` and
     ``g-_k = max(0, g-_{k-1} - z_k - drift/2)``, the log-likelihood-ratio recursion for a
     Gaussian mean change ``mu0 -> mu0 +- drift*sigma`` (Basseville & Nikiforov 1993,
-    eq. 2.2.11, scaled by ``1/drift``); alarm when one exceeds ``h``.
+    section 2.2, scaled by ``1/drift``); alarm when one exceeds ``h``.
 
     Parameters
     ----------
@@ -359,8 +361,8 @@ def cusum_arl(drift: float, h: float, shift: float = 0.0) -> float:
 
     References
     ----------
-    .. [1] D. Siegmund, *Sequential Analysis*, Springer 1985, p. 27.
-    .. [2] M. Basseville, I. V. Nikiforov, *Detection of Abrupt Changes*, 1993, section 5.2.
+    .. [1] D. Siegmund, *Sequential Analysis*, Springer 1985.
+    .. [2] M. Basseville, I. V. Nikiforov, *Detection of Abrupt Changes*, 1993, ch. 5.
 
     Examples
     --------
@@ -399,7 +401,7 @@ def glr(x: Any, *, mu0: float = 0.0, sigma: float = 1.0, min_length: int = 1) ->
     With ``z = (x - mu0)/sigma`` and ``S_j^k = sum_{i=j}^{k} z_i``:
     ``g = max_{k} max_{j <= k - min_length + 1} (S_j^k)^2 / (2 (k - j + 1))``, the log
     generalised likelihood ratio of a Gaussian mean change (Basseville & Nikiforov 1993,
-    eq. 2.4.40).  Cost ``O(n^2)`` per signal: use it on block means.
+    section 2.4).  Cost ``O(n^2)`` per signal: use it on block means.
 
     Parameters
     ----------
@@ -422,7 +424,7 @@ def glr(x: Any, *, mu0: float = 0.0, sigma: float = 1.0, min_length: int = 1) ->
     References
     ----------
     .. [1] M. Basseville, I. V. Nikiforov, *Detection of Abrupt Changes*, Prentice Hall
-       1993, section 2.4.3.
+       1993, section 2.4.
 
     Examples
     --------
@@ -533,8 +535,8 @@ def calibrate_directions(nominal: Any, *, names: Sequence[str] | None = None,
 
     References
     ----------
-    .. [1] M. Basseville, I. V. Nikiforov, *Detection of Abrupt Changes*, 1993, section
-       4.1 (fixed-size sample tests).
+    .. [1] M. Basseville, I. V. Nikiforov, *Detection of Abrupt Changes*, 1993, ch. 4
+       (statistical background: hypothesis tests on fixed-size samples).
 
     Examples
     --------
@@ -662,8 +664,8 @@ def estimate_parameter(a: Any, b: Any, *, sigma: float | None = None,
 
     References
     ----------
-    .. [1] R. Isermann, *Fault-Diagnosis Systems*, Springer 2006, section 9.2 (least
-       squares parameter estimation for fault detection).
+    .. [1] R. Isermann, *Fault-Diagnosis Systems*, Springer 2006, ch. 9 (least-squares
+       parameter estimation for fault detection).
 
     Examples
     --------
@@ -736,7 +738,7 @@ def fit_window(y: Any, regressors: Sequence[Any], *, skip: int = 0,
 
     References
     ----------
-    .. [1] R. Isermann, *Fault-Diagnosis Systems*, Springer 2006, section 9.2.
+    .. [1] R. Isermann, *Fault-Diagnosis Systems*, Springer 2006, ch. 9.
 
     Examples
     --------
@@ -813,7 +815,7 @@ def arr_regressor(evaluator: Any, t: Any, signals: Mapping[str, Any], parameter:
 
     References
     ----------
-    .. [1] R. Isermann, *Fault-Diagnosis Systems*, Springer 2006, section 9.2.
+    .. [1] R. Isermann, *Fault-Diagnosis Systems*, Springer 2006, ch. 9.
     """
     pv = dict(evaluator.values)
     pv.update(params or {})

@@ -2,9 +2,9 @@
 lengths, least-squares parameter estimates.
 
 Reference values: the CUSUM average run lengths of Montgomery, *Introduction to
-Statistical Quality Control*, 6th ed. 2009, table 9.3 (k = 0.5, h = 4: 336 in control,
-8.38 for a one-sigma shift), which Siegmund's approximation (*Sequential Analysis*,
-Springer 1985, p. 27) reproduces; Gaussian quantiles for the fixed-size tests.
+Statistical Quality Control*, 6th ed. 2009, ch. 9 (tabular CUSUM, k = 0.5, h = 4: 336 in
+control, 8.38 for a one-sigma shift), which Siegmund's approximation (*Sequential
+Analysis*, Springer 1985) reproduces; Gaussian quantiles for the fixed-size tests.
 """
 
 from __future__ import annotations
@@ -115,7 +115,7 @@ def _run_lengths(shift: float, n_runs: int = 3000, n: int = 4000, seed: int = 6,
 
 
 def test_cusum_in_control_run_length_matches_the_tables():
-    """Two-sided CUSUM, k = 0.5, h = 4: each side has ARL0 = 336 (Montgomery, table 9.3),
+    """Two-sided CUSUM, k = 0.5, h = 4: each side has ARL0 = 336 (Montgomery, ch. 9),
     so the two-sided run length to a false alarm is about 168."""
     rl = _run_lengths(0.0)
     assert rl.mean() == pytest.approx(336.0 / 2, rel=0.08)
@@ -155,7 +155,7 @@ def test_glr_locates_a_step_and_its_sign():
 
 def test_least_squares_recovers_theta_with_a_calibrated_standard_error():
     """r = a + theta*b with white errors: the estimate is unbiased and (theta_hat - theta)/se
-    has unit spread (Isermann, Fault-Diagnosis Systems, 2006, section 9.2)."""
+    has unit spread (Isermann, Fault-Diagnosis Systems, 2006, ch. 9)."""
     rng = np.random.default_rng(9)
     t = np.linspace(0.0, 1.0, 400)
     b = np.sin(2 * np.pi * 7 * t) + 0.3
