@@ -357,6 +357,28 @@ def collect(H: Harness, profile: str, duration: float, n: int, seed: int, factor
     return _concat(parts)
 
 
+def unit_baseline(H: Harness, profile: str, duration: float, n: int, seed: int,
+                  factor: int) -> dict[str, float]:
+    """Noise-only spread of the motor estimates on *one* machine (one tolerance draw).
+
+    The fleet calibration above spreads over the parameter tolerances; a monitor that
+    learns its own drive's healthy estimates sees only the noise.  Returns the standard
+    deviation of the Rr and Rs_a-contrast estimates over ``n`` noise seeds and the z of a
+    Rr +50 % fault against it.
+    """
+    P = np.repeat(H.lane_parameters(profile, 1, seed), n, axis=0)
+    te, Y = H.run(profile, duration, P, seed + 1)
+    c0 = chunk_statistics(H, profile, te, Y, factor)
+    Pf = P.copy()
+    Pf[:, H.param_names.index("motor.Rr")] *= 1.5
+    te, Y = H.run(profile, duration, Pf, seed + 1)
+    c1 = chunk_statistics(H, profile, te, Y, factor)
+    sd = float(c0.ls[:, 0].std(ddof=1))
+    shift = float(np.median(c1.ls[:, 0]) - np.median(c0.ls[:, 0]))
+    return {"rr_sd": sd, "rr_shift": shift, "rr_z": shift / sd,
+            "dRs_a_sd": float(c0.ls[:, 1].std(ddof=1))}
+
+
 # --------------------------------------------------------------------------- decisions
 
 
@@ -444,6 +466,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--faults", default="", help="comma-separated subset of fault names")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--json", default="", help="write the figures to this file")
+    ap.add_argument("--unit-baseline", type=int, default=0,
+                    help="also: noise-only spread of the motor estimates on one machine "
+                         "over this many noise seeds, per operating point")
     args = ap.parse_args(argv)
     profiles = [p for p in args.profiles.split(",") if p]
     faults = {k: v for k, v in FAULTS.items()
@@ -510,6 +535,13 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             txt = "; ".join(f"{n} {h:.2f}/{lo:.2f}" for n, (h, lo) in pat.items())
             print(f"- {fname}: {txt or 'none'}")
         print()
+        if args.unit_baseline:
+            ub = unit_baseline(H, prof, args.duration, args.unit_baseline,
+                               args.seed * 100 + 90 + io, args.upsample)
+            print(f"one machine, {args.unit_baseline} noise seeds: Rr estimate sd "
+                  f"{ub['rr_sd']:.4f} (fleet calibration: {cb.ls.scale[0]:.4f}), Rr +50 % "
+                  f"shift {ub['rr_shift']:+.3f}, z {ub['rr_z']:.1f}; Rs_a-contrast sd "
+                  f"{ub['dRs_a_sd']:.4f} (fleet: {cb.ls.scale[1]:.4f})\n")
         report["profiles"][prof] = {
             "rows": rows, "today_per_arr": dict(zip(H.ev.names, today_per_arr.tolist(),
                                                     strict=True)),
