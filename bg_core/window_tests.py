@@ -507,9 +507,14 @@ def calibrate_directions(nominal: Any, *, names: Sequence[str] | None = None,
                          alpha: float = 0.01, family: str = "max") -> DirectionThresholds:
     """Thresholds of the direction classes from statistics of nominal windows.
 
-    Centre: the median; scale: the standard deviation (robust to the median's choice,
-    not to outliers: calibrate on fault-free data).  Limits: empirical quantiles of the
-    standardised absolute statistics, so no Gaussian assumption enters the rate.
+    Split calibration: the even rows give each statistic's centre (median) and scale
+    (standard deviation), and the odd rows give the limit. The limit is the
+    ``ceil((m + 1)(1 - alpha))``-th smallest of the ``m`` standardised values (the
+    conformal rank). A fresh nominal window exchangeable with the calibration windows
+    then exceeds it with probability at most ``alpha``, whatever the statistics'
+    distribution. Setting the limit on the same rows that fix the scales, with the plain
+    empirical quantile, over-fits. With 35 Gaussian statistics and 150 windows, the
+    realised rate of a 1 % limit is then about 2.4 %, and heavier tails make it worse.
 
     Parameters
     ----------
@@ -530,18 +535,21 @@ def calibrate_directions(nominal: Any, *, names: Sequence[str] | None = None,
     Raises
     ------
     DataError
-        On a bad shape, too few windows for ``alpha`` (fewer than ``1/alpha``), an
-        unknown family or non-finite values.
+        On a bad shape, on too few windows for ``alpha`` (the odd rows must number at
+        least ``1/alpha - 1`` for the per-statistic level used), on an unknown family, or
+        on non-finite values.
 
     References
     ----------
     .. [1] M. Basseville, I. V. Nikiforov, *Detection of Abrupt Changes*, 1993, ch. 4
        (statistical background: hypothesis tests on fixed-size samples).
+    .. [2] V. Vovk, A. Gammerman, G. Shafer, *Algorithmic Learning in a Random World*,
+       Springer 2005 (split conformal prediction: the rank that bounds the error rate).
 
     Examples
     --------
     >>> rng = np.random.default_rng(0)
-    >>> th = calibrate_directions(rng.standard_normal((2000, 2)), alpha=0.05, family="each")
+    >>> th = calibrate_directions(rng.standard_normal((4000, 2)), alpha=0.05, family="each")
     >>> bool(np.all(np.abs(th.limit - 1.96) < 0.15))
     True
     """
@@ -555,23 +563,26 @@ def calibrate_directions(nominal: Any, *, names: Sequence[str] | None = None,
         raise DataError(f"calibrate_directions: family must be one of {_FAMILIES}, found "
                         f"{family!r}")
     n, m = s.shape
-    if n < math.ceil(1.0 / alpha):
+    level = alpha / m if family == "bonferroni" else alpha
+    need = 2 * math.ceil(1.0 / level)
+    if n < need:
         raise DataError(f"calibrate_directions: {n} nominal windows cannot set a "
-                        f"false-alarm rate of {alpha:g}; need at least {math.ceil(1 / alpha)}")
+                        f"false-alarm rate of {level:g} per test; need at least {need}")
     if not np.isfinite(s).all():
         raise DataError("calibrate_directions: nominal statistics hold NaN or infinite values")
     nm = tuple(names) if names is not None else tuple(f"s{j}" for j in range(m))
     if len(nm) != m:
         raise DataError(f"calibrate_directions: {len(nm)} names for {m} statistics")
-    center = np.median(s, axis=0)
-    scale = np.maximum(s.std(axis=0), 1e-300)
-    z = np.abs(s - center) / scale
+    fit, hold = s[0::2], s[1::2]
+    center = np.median(fit, axis=0)
+    scale = np.maximum(fit.std(axis=0), 1e-300)
+    z = np.abs(hold - center) / scale
+    k = hold.shape[0]
+    rank = min(k, math.ceil((k + 1) * (1.0 - level)))  # 1-based conformal rank
     if family == "max":
-        limit = np.full(m, float(np.quantile(z.max(axis=1), 1.0 - alpha)))
-    elif family == "bonferroni":
-        limit = np.quantile(z, 1.0 - alpha / m, axis=0)
+        limit = np.full(m, float(np.sort(z.max(axis=1))[rank - 1]))
     else:
-        limit = np.quantile(z, 1.0 - alpha, axis=0)
+        limit = np.sort(z, axis=0)[rank - 1]
     return DirectionThresholds(nm, readonly(center), readonly(scale),
                                readonly(np.asarray(limit, dtype=float)), float(alpha), family,
                                int(n))

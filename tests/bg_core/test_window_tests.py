@@ -65,6 +65,21 @@ def test_calibrated_false_alarm_rate_holds_on_fresh_seeds(family):
     assert abs(rate - expected) < 4 * err
 
 
+@pytest.mark.parametrize("tail", ["gauss", "cauchy"])
+def test_small_calibration_does_not_overfit_the_family_limit(tail):
+    """35 statistics, 200 calibration windows: the split (conformal) calibration keeps the
+    average realised rate at alpha even for Cauchy tails; fitting the scales and the limit
+    on the same windows gave about 2.4 % (Gaussian) and 14 % (Cauchy) at 150 windows."""
+    rng = np.random.default_rng(11)
+    draw = rng.standard_normal if tail == "gauss" else rng.standard_cauchy
+    rates = []
+    for _ in range(150):
+        th = calibrate_directions(draw((200, 35)), alpha=0.01)
+        rates.append((classify(draw((1000, 35)), th) != NORMAL).any(axis=1).mean())
+    # rank 100 of 100 held-out rows: expected rate 1/101; spread of the mean over 150 runs
+    assert np.mean(rates) == pytest.approx(1 / 101, abs=3 * 0.0102 / math.sqrt(150))
+
+
 def test_bonferroni_limit_is_the_gaussian_quantile():
     th = calibrate_directions(_window_means(3, 20000, 25, 2), alpha=0.02, family="bonferroni")
     assert th.limit == pytest.approx(norm.ppf(1 - 0.02 / 2 / 2), abs=0.08)
@@ -264,7 +279,7 @@ def test_block_means_and_results_are_read_only():
     ("call", "match"),
     [
         (lambda: calibrate_directions(np.zeros(10)), "expected \\(n_windows, n_statistics\\)"),
-        (lambda: calibrate_directions(np.zeros((50, 2)), alpha=0.01), "need at least 100"),
+        (lambda: calibrate_directions(np.zeros((50, 2)), alpha=0.01), "need at least 200"),
         (lambda: calibrate_directions(np.zeros((200, 2)), alpha=1.5), "alpha must be in"),
         (lambda: calibrate_directions(np.zeros((200, 2)), family="holm"), "family must be"),
         (lambda: calibrate_directions(np.full((200, 1), np.nan)), "NaN or infinite"),
