@@ -26,8 +26,9 @@ on windows of other (held-out) seeds:
 (a) today: per residual the threshold is 1.2 times the 99 % quantile of the persistent
     level ``max_t min(|r_t|, |r_t+1|, |r_t+2|)``; alarm when 3 consecutive samples exceed it;
 (b) window tests (:mod:`bg_core.window_tests`), each calibrated with one family-wise limit
-    (the 99 % quantile of the largest standardised statistic), so a nominal window alarms on
-    any statistic with probability 1 %:
+    on the largest standardised statistic (split calibration: scales on half the
+    calibration windows, the limit at the conformal rank on the other half), so a nominal
+    window alarms on any statistic with probability at most 1 %:
 
     - ``win``: window mean of each residual and the RMS of each residual after a
       state-variable low-pass (2nd order, 150 Hz corner): 18 statistics;
