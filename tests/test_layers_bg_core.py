@@ -66,6 +66,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("thresholds", ("bg_core._thresholds",)),
     ("isolation", ("bg_core._isolation",)),
     ("residuals", ("bg_core.residuals",)),
+    # window statistics of residuals: means, CUSUM/GLR, direction classes, estimates
+    ("window tests", ("bg_core.window_tests",)),
     # pictures (matplotlib inside functions only): geometry <- rows <- layout <- drawing
     ("draw geometry", ("bg_core._draw_geometry", "bg_core._draw_canvas")),
     ("draw rows", ("bg_core._draw_rows", "bg_core._draw_signals")),
