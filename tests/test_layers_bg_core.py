@@ -67,6 +67,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("isolation", ("bg_core._isolation",)),
     ("residuals", ("bg_core.residuals",)),
     # window statistics of residuals: means, CUSUM/GLR, direction classes, estimates
+    ("parameter estimates", ("bg_core.parameter_estimates",)),
     ("window tests", ("bg_core.window_tests",)),
     # pictures (matplotlib inside functions only): geometry <- rows <- layout <- drawing
     ("draw geometry", ("bg_core._draw_geometry", "bg_core._draw_canvas")),
