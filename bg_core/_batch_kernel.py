@@ -89,8 +89,11 @@ class BatchKernel:
     _lib: Any = field(default=None, repr=False, compare=False)
 
     def __reduce__(self) -> tuple[Any, ...]:
-        """Pickle as the recipe (equations and options): unpickling loads the kernel from
-        the disk cache of the receiving machine (or compiles it there)."""
+        """Pickle as the recipe (equations and options).
+
+        Unpickling loads the kernel from the disk cache of the receiving machine (or
+        compiles it there).
+        """
         return (_rebuild_kernel, (self.eqs, self.method, self.lanes))
 
     def evaluate(self, what: str, t: float, x: Sequence[float] | np.ndarray,

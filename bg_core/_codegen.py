@@ -136,7 +136,7 @@ def _real_symbols(eqs: StateEquations) -> tuple[_Syms, dict[sympy.Basic, sympy.B
 
 def _substituted(eqs: StateEquations, sub: dict[sympy.Basic, sympy.Basic]
                  ) -> tuple[list[sympy.Expr], list[sympy.Expr]]:
-    """rhs and outputs with the inputs replaced by their expressions, in C symbols."""
+    """Rhs and outputs with the inputs replaced by their expressions, in C symbols."""
     inp = {u: e.xreplace(sub) for u, e in zip(eqs.inputs, eqs.input_exprs, strict=True)}
     full = {**sub, **inp}
     rhs = [e.xreplace(full) for e in eqs.rhs]
@@ -382,8 +382,11 @@ def _hoist(defs: Sequence[tuple[sympy.Symbol, sympy.Expr]], outs: Sequence[sympy
            pure: set[sympy.Basic], hoister: _Hoister
            ) -> tuple[list[tuple[sympy.Symbol, sympy.Expr]],
                       list[tuple[sympy.Symbol, sympy.Expr]], list[sympy.Expr]]:
-    """Split definitions into parameter-only ones (computed once per segment) and the
-    rest; group parameter factors in the rest.  ``pure`` grows with the moved symbols."""
+    """Split definitions into parameter-only ones and the rest.
+
+    The parameter-only ones are computed once per segment; parameter factors in the rest
+    are grouped.  ``pure`` grows with the moved symbols.
+    """
     derived: list[tuple[sympy.Symbol, sympy.Expr]] = []
     lane: list[tuple[sympy.Symbol, sympy.Expr]] = []
     for s, g in defs:

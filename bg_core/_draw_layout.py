@@ -410,7 +410,7 @@ class Layouter(RowRouter):
 
     # -- coordinates ------------------------------------------------------------------------
     def place(self, comp: Component, extra_v: float) -> None:
-        """x by layer from the column widths, y by a linear program (:meth:`_solve_y`)."""
+        """X by layer from the column widths, y by a linear program (:meth:`_solve_y`)."""
         layers = comp.layers
         xs = []
         x = 0.0

@@ -98,8 +98,11 @@ class RowRouter:
 
     def pack_parts(self, laid: list[tuple[Component, float, float, list[str]]],
               bond_paths: dict[str, list[Point]], extra_v: float) -> float:
-        """Place the parts of a model that are not connected: the largest first, then
-        the others side by side in shelves below it, as wide as the largest."""
+        """Place the parts of a model that are not connected.
+
+        The largest goes first, then the others side by side in shelves below it, as
+        wide as the largest.
+        """
         order = sorted(range(len(laid)), key=lambda i: -len(laid[i][0].nodes))
         limit = max([6.0] + [laid[i][1] for i in order[:1]])
         gap = ROW_GAP + 2 * extra_v

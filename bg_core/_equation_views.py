@@ -64,7 +64,7 @@ def linearize(
 
 
 def to_latex(eqs: StateEquations) -> str:
-    """The state equations as a LaTeX ``align*`` block.
+    r"""The state equations as a LaTeX ``align*`` block.
 
     Parameters
     ----------
@@ -74,7 +74,7 @@ def to_latex(eqs: StateEquations) -> str:
     Returns
     -------
     str
-        One line per state, ``\\dot{x} &= ...``, then the outputs.
+        One line per state, ``\dot{x} &= ...``, then the outputs.
 
     Examples
     --------
@@ -83,7 +83,7 @@ def to_latex(eqs: StateEquations) -> str:
     >>> from bg_core.equations import derive_state_equations
     >>> bg = load_example("series_rlc")
     >>> print(to_latex(derive_state_equations(bg, assign_causality(bg))).splitlines()[1])
-    \\dot{p_{L}} &= E - \\frac{R p_{L}}{L} - \\frac{q_{C}}{C} \\\\
+    \dot{p_{L}} &= E - \frac{R p_{L}}{L} - \frac{q_{C}}{C} \\
     """
     lines = ["\\begin{align*}"]
     names = {s: sympy.Symbol(_latex_name(s.name)) for s in

@@ -209,7 +209,6 @@ def implicit_root(var: str, equation: sympy.Expr, x: sympy.Symbol, *,
     >>> sympy.diff(r, a)  # doctest: +ELLIPSIS
     1/(1 + 1/(root_x_...(a)**2 + 1))
     """
-
     args = tuple(sorted(equation.free_symbols - {x}, key=str))
     key = sympy.srepr((x, equation, guess))
     cls = _ROOTS.get(key)

@@ -184,7 +184,7 @@ def fixed_thresholds(
 
 def _param_derivative(expr: sympy.Expr, theta: sympy.Symbol,
                       consts: frozenset[sympy.Symbol]) -> sympy.Expr:
-    """d expr / d theta, with D and Int treated as linear operators."""
+    """D expr / d theta, with D and Int treated as linear operators."""
     if not expr.has(D, Int):
         return sympy.diff(expr, theta)
     if isinstance(expr, D | Int):

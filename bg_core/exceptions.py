@@ -97,9 +97,12 @@ class DataError(BondGraphError, ValueError):
 
 
 class OutputError(BondGraphError, OSError):
-    """A result cannot be written where it was asked for (folder missing or read-only,
-    target a directory, disk full); the message names the file, and the fallback file
-    holding the result when there is one."""
+    """A result cannot be written where it was asked for.
+
+    The folder is missing or read-only, the target is a directory, or the disk is full;
+    the message names the file, and the fallback file holding the result when there is
+    one.
+    """
 
 
 class BondGraphWarning(UserWarning):

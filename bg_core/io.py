@@ -20,7 +20,6 @@ The language (see DESIGN.md)::
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import re
@@ -32,7 +31,15 @@ from typing import Any
 
 import sympy
 
-from bg_core.elements import ELEMENT_SPECS, LAW_SYMBOLS, Input, Law, Sensor, make_element, state_name
+from bg_core.elements import (
+    ELEMENT_SPECS,
+    LAW_SYMBOLS,
+    Input,
+    Law,
+    Sensor,
+    make_element,
+    state_name,
+)
 from bg_core.exceptions import BondError, BondGraphError, ModelFileError
 from bg_core.expressions import RESERVED_NAMES, constant_value, parse_expression
 from bg_core.graph import BondGraph
@@ -42,6 +49,7 @@ from bg_core.limits import (
     check_toml_text,
     read_text_file,
 )
+from bg_core.model_json import equations_to_json, model_to_dict
 from bg_core.resources import CAPSULE_DIR, DATA_DIR, MODEL_DIR, resolve_inside
 from bg_core.types import ElementKind, Parameter, Port
 
@@ -132,7 +140,8 @@ def _find_capsule(ref: str, base_dir: Path, library: Sequence[Path], roots: Sequ
         reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
         size = f" ({len(ref)} characters)" if len(ref) > 60 else ""
         raise _fail(where, f"capsule {shown}{size} cannot be looked up: {reason}") from None
-    raise _fail(where, f"capsule {ref!r} not found (looked in {', '.join(str(c.parent) for c in cand)})")
+    looked = ", ".join(str(c.parent) for c in cand)
+    raise _fail(where, f"capsule {ref!r} not found (looked in {looked})")
 
 
 def _merge(base: dict[str, Any], derived: dict[str, Any]) -> dict[str, Any]:
@@ -192,7 +201,8 @@ class _Loader:
         model = self._table(data, "model", where)
         bad = sorted(set(model) - _MODEL_KEYS)
         if bad:
-            raise _fail(where, f"[model]: unknown key {bad[0]!r} (expected {', '.join(sorted(_MODEL_KEYS))})")
+            raise _fail(where, f"[model]: unknown key {bad[0]!r} "
+                               f"(expected {', '.join(sorted(_MODEL_KEYS))})")
         if depth == 0:
             self.model_name = str(model.get("name", path.stem if path else "model"))
             self.description = str(model.get("description", ""))
@@ -206,7 +216,8 @@ class _Loader:
             spec = {"value": spec} if not isinstance(spec, dict) else dict(spec)
             bad = sorted(set(spec) - _PARAM_KEYS)
             if bad:
-                raise _fail(w, f"unknown key {bad[0]!r} (expected {', '.join(sorted(_PARAM_KEYS))})")
+                raise _fail(w, f"unknown key {bad[0]!r} "
+                               f"(expected {', '.join(sorted(_PARAM_KEYS))})")
             if name in overrides:
                 ov = overrides[name]
                 if isinstance(ov, dict):
@@ -221,8 +232,9 @@ class _Loader:
             self.flat.params[p + name] = (spec, w)
         for name in overrides:
             if name not in self._table(data, "parameters", where):
+                has = ", ".join(self._table(data, "parameters", where)) or "none"
                 raise _fail(where, f"override of unknown parameter {name!r} "
-                                   f"(the capsule has: {', '.join(self._table(data, 'parameters', where)) or 'none'})")
+                                   f"(the capsule has: {has})")
 
         for name, spec in self._table(data, "inputs", where).items():
             self._check_name(name, where, "input")
@@ -233,7 +245,8 @@ class _Loader:
             if isinstance(spec, str | int | float) and not isinstance(spec, bool):
                 spec = {"expr": spec}
             if not isinstance(spec, dict) or "expr" not in spec:
-                raise _fail(w, f"expected an expression string or a table with 'expr', found {spec!r}")
+                raise _fail(w, "expected an expression string or a table with 'expr', "
+                               f"found {spec!r}")
             bad = sorted(set(spec) - {"expr", "unit", "description", "known"})
             if bad:
                 raise _fail(w, f"unknown key {bad[0]!r} (expected expr, unit, description, "
@@ -252,7 +265,8 @@ class _Loader:
             self._check_name(name, where, "element")
             w = f"{where}: element {name!r}"
             if not isinstance(spec, dict):
-                raise _fail(w, f"expected a table such as {{ type = \"R\", r = \"R1\" }}, found {spec!r}")
+                raise _fail(w, "expected a table such as { type = \"R\", r = \"R1\" }, "
+                               f"found {spec!r}")
             if "type" not in spec:
                 raise _fail(w, "missing key 'type'")
             if (p + name) in self.flat.elements:
@@ -300,7 +314,8 @@ class _Loader:
                     raise _fail(w, "expected a table such as { type = \"De\", at = \"j1\" }")
                 bad = sorted(set(spec) - _SENSOR_KEYS)
                 if bad:
-                    raise _fail(w, f"unknown key {bad[0]!r} (expected {', '.join(sorted(_SENSOR_KEYS))})")
+                    raise _fail(w, f"unknown key {bad[0]!r} "
+                                   f"(expected {', '.join(sorted(_SENSOR_KEYS))})")
                 if spec.get("type") not in ("De", "Df"):
                     raise _fail(w, f"'type' must be \"De\" or \"Df\", found {spec.get('type')!r}")
                 if not isinstance(spec.get("at"), str):
@@ -400,7 +415,7 @@ class _Loader:
                                        spec.get("description", "")))
             base_syms[name] = sympy.Symbol(name)
         # states of storage elements
-        for name, (_p, spec, w) in flat.elements.items():
+        for name, (_p, spec, _w) in flat.elements.items():
             kind = spec.get("type")
             if kind in ("C", "I"):
                 base_syms[state_name(name, ElementKind(kind))] = sympy.Symbol(
@@ -490,11 +505,13 @@ class _Loader:
         try:
             kind = ElementKind(kind_text)
         except ValueError:
-            allowed = " ".join(k.value for k in ElementKind if k not in (ElementKind.DE, ElementKind.DF))
+            allowed = " ".join(k.value for k in ElementKind
+                               if k not in (ElementKind.DE, ElementKind.DF))
             raise _fail(w, f"unknown type {kind_text!r} (expected one of {allowed})") from None
         if kind in (ElementKind.DE, ElementKind.DF):
+            local = name.rpartition(".")[2]
             raise _fail(w, "detectors go in the [sensors] table: "
-                           f"{name.rpartition('.')[2]} = {{ type = \"{kind.value}\", at = \"<junction>\" }}")
+                           f"{local} = {{ type = \"{kind.value}\", at = \"<junction>\" }}")
         es = ELEMENT_SPECS[kind]
         allowed = {"type", "description", "unit", *es.keys}
         if es.law_outputs:
@@ -543,7 +560,8 @@ class _Loader:
         out = lhs.strip()
         outs = ELEMENT_SPECS[kind].law_outputs
         if out not in outs:
-            raise _fail(w, f"a {kind.value} law gives {' or '.join(outs)}, found {out!r} on the left")
+            raise _fail(w, f"a {kind.value} law gives {' or '.join(outs)}, "
+                           f"found {out!r} on the left")
         var = outs[out]
         local = dict(names)
         for v in (var,):
@@ -595,7 +613,7 @@ def load_model(path: str | os.PathLike[str], *, library: Sequence[str | os.PathL
 
 def loads_model(text: str, *, name: str = "<string>",
                 library: Sequence[str | os.PathLike[str]] = ()) -> BondGraph:
-    """Load a model from TOML text (capsules are looked up in the library).
+    r"""Load a model from TOML text (capsules are looked up in the library).
 
     Parameters
     ----------
@@ -618,8 +636,8 @@ def loads_model(text: str, *, name: str = "<string>",
 
     Examples
     --------
-    >>> bg = loads_model('bonds = ["E -> R"]\\n[elements]\\n'
-    ...                  'E = { type = "Se", effort = 1 }\\nR = { type = "R", r = 2 }')
+    >>> bg = loads_model('bonds = ["E -> R"]\n[elements]\n'
+    ...                  'E = { type = "Se", effort = 1 }\nR = { type = "R", r = 2 }')
     >>> [str(b) for b in bg.bonds]
     ['b1: E -> R']
     """
@@ -657,52 +675,3 @@ def _load(data: dict[str, Any], path: Path | None, where: str,
             new = ModelFileError(msg)
         raise new from None
     return bg
-
-
-def model_to_dict(bg: BondGraph) -> dict[str, Any]:
-    """A JSON-able description of a (flattened) model.
-
-    Parameters
-    ----------
-    bg : BondGraph
-        The model.
-
-    Returns
-    -------
-    dict
-        Elements, bonds, parameters, inputs and sensors.
-    """
-    return {
-        "name": bg.name,
-        "elements": {n: {"type": e.kind.value, **{k: str(v) for k, v in e.exprs.items()},
-                         **({"law": e.law.text} if e.law else {})}
-                     for n, e in bg.elements.items()},
-        "bonds": [str(b) for b in bg.bonds],
-        "parameters": {n: {"value": p.value, "unit": p.unit, "component": p.component,
-                           "tolerance": p.tolerance} for n, p in bg.parameters.items()},
-        "inputs": {n: {"expr": str(i.expr), "unit": i.unit} for n, i in bg.inputs.items()},
-        "sensors": {n: {"type": s.kind.value, "at": s.at, "unit": s.unit,
-                        "diagnostic": s.diagnostic} for n, s in bg.sensors.items()},
-    }
-
-
-def equations_to_json(eqs: Any) -> str:
-    """The JSON contract of ``prognosis equations --format json``.
-
-    Parameters
-    ----------
-    eqs : StateEquations
-        The equations.
-
-    Returns
-    -------
-    str
-        ``{"states": [...], "inputs": [...], "parameters": [...], "equations": {...}}``.
-    """
-    return json.dumps({
-        "states": [x.name for x in eqs.states],
-        "inputs": [u.name for u in eqs.inputs],
-        "parameters": [p.name for p in eqs.params],
-        "equations": {x.name: str(eqs.rhs[i, 0]) for i, x in enumerate(eqs.states)},
-        "outputs": {y: str(eqs.out[i, 0]) for i, y in enumerate(eqs.outputs)},
-    }, indent=2)

@@ -377,7 +377,7 @@ def check_tolerance(value: Any, name: str, where: str, *,
 def check_csv_table(path: str | os.PathLike[str], where: str, *,
                     id_columns: Sequence[str] = ("scenario", "id"),
                     max_bytes: int = MAX_TABLE_FILE_BYTES) -> None:
-    """Refuse a CSV table whose rows do not line up with its header.
+    r"""Refuse a CSV table whose rows do not line up with its header.
 
     Checked before the table is used: a regular file of bounded size, UTF-8, a header,
     every row with exactly as many fields as the header (a longer row would shift its
@@ -404,12 +404,11 @@ def check_csv_table(path: str | os.PathLike[str], where: str, *,
     --------
     >>> import tempfile, pathlib
     >>> p = pathlib.Path(tempfile.mkdtemp()) / "b.csv"
-    >>> _ = p.write_text("scenario,J\\na,1e-3,5\\n")
-    >>> check_csv_table(p, "--batch b.csv")
+    >>> _ = p.write_text("scenario,J\na,1e-3,5\n")
+    >>> check_csv_table(p, "--batch b.csv")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    bg_core.exceptions.DataError: --batch b.csv: line 2 has 3 fields, expected 2 \
-(as the header: scenario, J)
+    bg_core.exceptions.DataError: --batch b.csv: line 2 has 3 fields, expected 2 ...
     """
     text = read_text_file(path, where, max_bytes=max_bytes, what="CSV table",
                           error=DataError)

@@ -1,5 +1,7 @@
-"""Traction helpers: the induction machine's equivalent circuit, the V/f profile, and an
-energy ledger of a simulated bond graph.
+"""Traction helpers: equivalent circuit, V/f profile and energy ledger.
+
+The induction machine's equivalent circuit, the V/f profile, and an energy ledger of a
+simulated bond graph.
 
 These are the independent references the traction models are validated against
 (``tests/reference/test_traction.py``):

@@ -22,7 +22,7 @@ __all__ = [
 ]
 
 
-class ElementKind(str, enum.Enum):
+class ElementKind(str, enum.Enum):  # noqa: UP042 - str() of a member stays 'ElementKind.X'
     """The element types of the modelling language."""
 
     SE = "Se"

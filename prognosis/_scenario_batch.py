@@ -43,8 +43,11 @@ class Group:
 
 def scenario_changes(setup: ModelSetup, st: Settings, s: FaultScenario, p: np.ndarray,
                       t_start: float) -> tuple[list[tuple[float, dict[str, float]]], str]:
-    """Parameter changes of a scenario's parameter faults (absolute times); modifies ``p``
-    for faults from the window start.  Returns (changes, problem message or '')."""
+    """Parameter changes of a scenario's parameter faults (absolute times).
+
+    Modifies ``p`` for faults from the window start.  Returns (changes, problem message
+    or '').
+    """
     index = {n: i for i, n in enumerate(setup.param_names)}
     changes: list[tuple[float, dict[str, float]]] = []
     for f in s.faults:

@@ -123,6 +123,7 @@ class GumEngine:
             self.ie.addJointTarget(set(self.joint))
 
     def set_evidence(self, evidence: Mapping[str, str | tuple[float, ...]]) -> None:
+        """Make the engine's evidence ``evidence``, changing only what differs."""
         ie = self.ie
         for node in [n for n in self.current if n not in evidence]:
             ie.eraseEvidence(node)
@@ -142,10 +143,12 @@ class GumEngine:
             self.current[node] = value
 
     def reset(self) -> None:
+        """Erase all evidence."""
         self.ie.eraseAllEvidence()
         self.current = {}
 
     def infer(self, evidence: Mapping[str, str | tuple[float, ...]]) -> None:
+        """Set the evidence and propagate it; incompatible evidence is an InferenceError."""
         try:
             self.set_evidence(evidence)
             self.ie.makeInference()
@@ -156,6 +159,7 @@ class GumEngine:
     def marginals(
         self, targets: Sequence[str], evidence: Mapping[str, Any]
     ) -> dict[str, np.ndarray]:
+        """Posterior marginals of ``targets`` (node name to probability vector)."""
         posterior = self.ie.posterior
         try:
             out: dict[str, np.ndarray] = {}

@@ -156,7 +156,7 @@ def read_record(path: str | os.PathLike[str], *, source: str | None = None) -> p
 
 
 def read_thresholds(path: str | os.PathLike[str], *, source: str | None = None) -> dict[str, float]:
-    """Read fixed thresholds: ``.json`` ``{ARR: value}`` or ``.csv`` ``name,threshold``.
+    r"""Read fixed thresholds: ``.json`` ``{ARR: value}`` or ``.csv`` ``name,threshold``.
 
     Parameters
     ----------
@@ -180,7 +180,7 @@ def read_thresholds(path: str | os.PathLike[str], *, source: str | None = None) 
     --------
     >>> import tempfile, pathlib
     >>> p = pathlib.Path(tempfile.mkdtemp()) / "thr.csv"
-    >>> _ = p.write_text("name,threshold\\nARR_j_a,0.1\\n")
+    >>> _ = p.write_text("name,threshold\nARR_j_a,0.1\n")
     >>> read_thresholds(p)
     {'ARR_j_a': 0.1}
     """

@@ -138,7 +138,7 @@ def check_network_size(path: Path, max_bytes: int = MAX_NETWORK_FILE_BYTES) -> N
 def check_network_text(
     path: Path, text: str, fmt: str, *, max_variables: int = MAX_NETWORK_VARIABLES
 ) -> None:
-    """Check a network file's text before it is parsed: variable count, duplicates.
+    r"""Check a network file's text before it is parsed: variable count, duplicates.
 
     Parameters
     ----------
@@ -159,7 +159,7 @@ def check_network_text(
 
     Examples
     --------
-    >>> check_network_text(Path("x.bif"), "variable a {\\n}\\nvariable a {\\n}\\n", "bif")
+    >>> check_network_text(Path("x.bif"), "variable a {\n}\nvariable a {\n}\n", "bif")
     Traceback (most recent call last):
     ...
     prognosis.exceptions.NetworkSpecificationError: network file 'x.bif' declares variable 'a' twice
@@ -186,13 +186,13 @@ def check_network_text(
 
 @functools.cache
 def bif_grammar() -> tuple[tuple[Any, Any, Any], tuple[Any, Any]]:
-    """The BIF grammar for pgmpy's ``BIFReader``, built once per process.
+    r"""The BIF grammar for pgmpy's ``BIFReader``, built once per process.
 
     It is the grammar of pgmpy 1.1.2's ``BIFReader.get_variable_grammar`` and
     ``get_probability_grammar`` with two changes: their two words built from
     ``pyparsing.unicode.alphanums`` (a set of about 130,000 characters that pyparsing
     collapses into ranges every time a reader is made, about 2 s per file read) are
-    the equivalent regular expression ``[\\w.-]+`` here; and a row of a probability
+    the equivalent regular expression ``[\w.-]+`` here; and a row of a probability
     table is one regular expression instead of a token per number (same tokens, about
     fifty times faster on large tables).
 

@@ -169,7 +169,6 @@ class PrognosisNetwork:
 
         Examples
         --------
-
         >>> from prognosis.network import _demo_network
         >>> _demo_network().cpd("R1").column({"stator": "faulty"})
         {'0': 0.1, '1': 0.9}
@@ -197,7 +196,6 @@ class PrognosisNetwork:
 
         Examples
         --------
-
         >>> from prognosis.network import _demo_network
         >>> _demo_network().check_node("R9")  # doctest: +ELLIPSIS
         Traceback (most recent call last):
@@ -234,7 +232,6 @@ class PrognosisNetwork:
 
         Examples
         --------
-
         >>> from prognosis.network import _demo_network
         >>> _demo_network().check_state("R1", 1)
         '1'
@@ -273,7 +270,6 @@ class PrognosisNetwork:
 
         Examples
         --------
-
         >>> from prognosis.network import _demo_network
         >>> _demo_network().nominal_state("stator")
         'ok'
@@ -295,7 +291,6 @@ class PrognosisNetwork:
 
         Examples
         --------
-
         >>> from prognosis.network import _demo_network
         >>> sorted(_demo_network().to_digraph().edges)
         [('stator', 'R1')]
@@ -324,7 +319,6 @@ class PrognosisNetwork:
 
         Examples
         --------
-
         >>> from prognosis.network import _demo_network
         >>> net = _demo_network()
         >>> net.cached_engine("demo", dict) is net.cached_engine("demo", dict)
@@ -348,7 +342,6 @@ class PrognosisNetwork:
 
         Examples
         --------
-
         >>> from prognosis.network import _demo_network
         >>> net = _demo_network()
         >>> first = net.cached_engine("demo", dict)

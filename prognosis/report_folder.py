@@ -59,21 +59,25 @@ class ReportBuilder:
         self._progress = progress
 
     def step(self, message: str) -> None:
+        """Log a progress message (and pass it to the progress callback)."""
         logger.info("report: %s", message)
         if self._progress is not None:
             self._progress(message)
 
     def section(self, anchor: str, title: str, level: int = 2) -> Section:
+        """Open a new section of the report and return it."""
         sec = Section(anchor, title, level=level)
         self.sections.append(sec)
         return sec
 
     def table(self, sec: Section, frame: pd.DataFrame, csv: str, caption: str,
               max_rows: int = MAX_ROWS, shown: pd.DataFrame | None = None) -> None:
+        """Write ``frame`` as ``tables/<csv>`` and show it (or ``shown``) in ``sec``."""
         frame.to_csv(self.tables / csv, index=False)
         sec.items.append(Table(frame, csv, caption, max_rows, shown))
 
     def figure(self, sec: Section, file: str, caption: str) -> None:
+        """Show ``figures/<file>`` in ``sec``, or say that it was not produced."""
         if (self.figures / file).is_file():
             sec.items.append(Figure(file, caption))
         else:  # a drawing function that silently wrote nothing

@@ -76,6 +76,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("draw", ("bg_core.draw",)),
     # on top, imported by nothing in the core: model files, shipped examples, bridges
     ("expressions", ("bg_core.expressions",)),
+    ("model json", ("bg_core.model_json",)),
     ("io", ("bg_core.io",)),
     ("examples", ("bg_core.examples",)),
     ("interop", ("bg_core.interop", "bg_core.interop.fdt")),
