@@ -10,12 +10,12 @@ __all__ = ["EXAMPLES", "load_example", "example_path", "rlc_ladder", "rlc_ladder
 
 #: Shipped example models, by name, with the case they stand for.
 EXAMPLES = {
-    "dc_motor": "Separately excited DC motor (Isermann 2011, sec. 6.1; REFERENCES G.1)",
-    "two_tank": "Two-tank system (Ould Bouamama et al. 2003; REFERENCES G.2)",
-    "series_rlc": "Series RLC circuit (REFERENCES G.3 a)",
-    "two_inertias": "Two rigidly coupled inertias, derivative causality (G.3 b)",
-    "parallel_resistors": "Source on parallel resistors, no state (G.3 c)",
-    "series_resistors": "Series resistors, algebraic loop (G.3 d)",
+    "dc_motor": "Separately excited DC motor (Isermann 2011, sec. 6.1)",
+    "two_tank": "Two-tank system (Ould Bouamama et al., ICBGM'03, 2003)",
+    "series_rlc": "Series RLC circuit (Karnopp, Margolis, Rosenberg 2012, sec. 5.2)",
+    "two_inertias": "Two rigidly coupled inertias, derivative causality (Borutzky 2010, sec. 4.3)",
+    "parallel_resistors": "Source on parallel resistors, no state (textbook SCAP case)",
+    "series_resistors": "Series resistors, algebraic loop (SCAP step 3)",
     "three_tank": ("Three tanks in series (Frisk et al. 2012, the Fault Diagnosis Toolbox's "
                    "example); derive its ARRs with unknown_inputs=['q0']"),
 }

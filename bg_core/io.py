@@ -4,7 +4,8 @@ A model file is data.  It is read with :mod:`tomllib`, every key is checked agai
 the language allows, and every expression goes through the whitelisting parser of
 :mod:`bg_core.expressions`; nothing in it is evaluated.
 
-The language (see DESIGN.md)::
+The language (the product's user-facing model-file contract: small, readable, stable;
+extended, never changed)::
 
     bonds = ["U -> j_a", "j_a -> R_a", "b7: K.2 -> j_m", "motor.shaft -> gear.input"]
     [model]       name, description, extends (a derived capsule's base)

@@ -29,7 +29,9 @@ isolation comparison (matplotlib, Agg canvas, imported on call).
 
 References
 ----------
-.. [1] REFERENCES.md, section C.2 (evaluation metrics a tool should report).
+.. [1] The evaluation this toolkit reports (its own choice): top-1/top-k isolation
+   accuracy, per-component confusion, false-alarm and missed-detection rates, detection
+   delay, and calibration of the posteriors ([2], [3]).
 .. [2] Brier, G. W., "Verification of forecasts expressed in terms of probability",
    *Monthly Weather Review* 78(1), 1950.
 .. [3] DeGroot, M. H. and Fienberg, S. E., "The comparison and evaluation of
@@ -343,7 +345,7 @@ def evaluate_accuracy(
 
     References
     ----------
-    .. [1] REFERENCES.md, section C.2.
+    .. [1] The evaluation this toolkit reports (module references [1]).
     .. [2] Brier, G. W., "Verification of forecasts expressed in terms of probability",
        *Monthly Weather Review* 78(1), 1950.
     """

@@ -16,7 +16,8 @@ Three exact engines answer the same questions:
 - ``"pgmpy"``: pgmpy's ``VariableElimination``, the reference engine, reached through
   :mod:`prognosis.network` (the only module that imports pgmpy).  It prunes and
   contracts afresh for each query, one query per target node: exact but slow on
-  large networks (REFERENCES H: 0.30 s for a full posterior at 20 components).
+  large networks (measured with pgmpy 1.1.2: 0.30 s for a full posterior at 20
+  components).
 
 Public queries: :func:`diagnose` (posterior marginals plus the most probable
 explanation, defined here), :func:`propagation_paths` (ranked fault-propagation paths,

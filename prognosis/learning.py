@@ -158,7 +158,10 @@ def component_prior_cpds(
 
     References
     ----------
-    .. [1] REFERENCES.md, sections C.1 (item 4) and E.2 (priors from failure rates).
+    .. [1] Priors from failure rates, P(faulty within T) = 1 - exp(-lambda T) (the
+       toolkit's bond-graph-to-Bayesian-network mapping); relative rates after the
+       IEEE Motor Reliability Working Group survey (1985) and the EPRI motor survey
+       (1983): bearings > stator > rotor.
     """
     structure = validate_structure(structure)
     components = [n for n in structure.nodes if structure.nodes[n]["layer"] == "component"]
@@ -345,8 +348,9 @@ def learn_network(
 
     References
     ----------
-    .. [1] REFERENCES.md, section C.1, items 3 and 4 (CPDs from simulation; priors from
-       failure rates).
+    .. [1] The toolkit's bond-graph-to-Bayesian-network mapping (its own design): CPDs
+       counted from simulated fault campaigns, priors from failure rates; cf. Wu, Jiang,
+       Lu, Zhou, *Mathematical Problems in Engineering*, 2015.
     .. [2] Heckerman, D., Geiger, D. and Chickering, D. M., "Learning Bayesian
        networks: the combination of knowledge and statistical data", *Machine
        Learning* 20, 1995.

@@ -254,8 +254,8 @@ def fit_tabular_cpds(
     .. [1] Heckerman, D., Geiger, D. and Chickering, D. M., "Learning Bayesian
        networks: the combination of knowledge and statistical data", *Machine
        Learning* 20, 1995, pp. 197-243 (BDe/BDeu).
-    .. [2] REFERENCES.md, section H (pgmpy's ``DiscreteMLE`` leaves unseen columns
-       uniform without saying so).
+    .. [2] pgmpy 1.1.2: ``DiscreteMLE`` puts a uniform column on unseen parent
+       configurations without saying so.
     """
     structure = validate_structure(structure)
     table = check_campaign_data(structure, data)
@@ -641,7 +641,8 @@ def ve_joint(
     """Joint posterior over a few nodes by pgmpy variable elimination.
 
     This materialises the joint table, as pgmpy's ``map_query`` does: affordable for a
-    handful of nodes only (REFERENCES H).
+    handful of nodes only (pgmpy 1.1.2's ``map_query`` materialises the joint over its
+    query variables).
 
     Parameters
     ----------

@@ -101,8 +101,11 @@ def propagation_paths(
 
     References
     ----------
-    .. [1] REFERENCES.md, section C.1, item 5 (most likely propagation path as a
-       Viterbi-style max-product path over the middle layer).
+    .. [1] The inference step of this toolkit's bond-graph-to-Bayesian-network mapping (its
+       own design): the most likely propagation path is a Viterbi-style max-product path
+       over the variable layer, from the MAP root to the firing residuals; cf. Wu, Jiang,
+       Lu, Zhou, "Bayesian network based fault prognosis via bond graph modeling of
+       high-speed railway traction device", *Mathematical Problems in Engineering*, 2015.
     .. [2] Pearl, J., *Probabilistic Reasoning in Intelligent Systems*, Morgan
        Kaufmann, 1988, section 5.3 (belief revision, most probable explanations).
     """

@@ -1,6 +1,6 @@
 """The fault-propagation DAG: component health -> physical variables -> residuals.
 
-The DAG is the structure of the prognosis Bayesian network (REFERENCES.md C.1).  It is
+The DAG is the structure of the prognosis Bayesian network (reference [1]).  It is
 read off the causal signal graph of the diagnostic bond graph
 (:meth:`bg_core.dbg.DiagnosticBondGraph.signal_graph`): a fault of a parameter or a sensor
 travels along the diagnostic causality, through the bond variables it changes, to the
@@ -57,7 +57,11 @@ DBG variable (``dbg_variable``), ``unit``, ``label`` and ``source`` (``"output"`
 
 References
 ----------
-.. [1] REFERENCES.md, section C.1 (mapping recipe from a bond graph to a Bayesian network).
+.. [1] The bond-graph-to-Bayesian-network mapping of this toolkit (its own design, not one
+   paper: health roots, deviation nodes on the diagnostic bond graph's causal paths,
+   residual evidence nodes, FSM marks as parent sets), after Wu, Jiang, Lu, Zhou,
+   "Bayesian network based fault prognosis via bond graph modeling of high-speed railway
+   traction device", *Mathematical Problems in Engineering*, 2015, and [2].
 .. [2] A. K. Samantaray, K. Medjaher, B. Ould Bouamama, M. Staroswiecki,
    G. Dauphin-Tanguy, "Diagnostic bond graphs for online fault detection and isolation",
    *Simulation Modelling Practice and Theory* 14 (2006) 237-262 (causal paths).
@@ -324,8 +328,8 @@ def propagation_dag(
         (fault, ARR) pairs (:func:`bg_core.fsm.fault_signature_matrix`).
     fsm_edges : bool
         Also add a direct edge ``c -> r`` (``kind="fsm"``) for every pair the
-        component-level FSM marks, when the paths did not already give one (REFERENCES
-        C.1, item 2: the FSM is the parent set of the two-layer network).  The ancestor
+        component-level FSM marks, when the paths did not already give one (the mapping of
+        [1]: the FSM is the parent set of the two-layer network).  The ancestor
         relation is unchanged; what changes is that a residual's CPD conditions on the
         component itself and not only on the coarse low/normal/high states of the
         variables between them, which a small parameter fault often leaves "normal"
@@ -354,8 +358,8 @@ def propagation_dag(
 
     References
     ----------
-    .. [1] REFERENCES.md C.1; Samantaray et al., *Simulation Modelling Practice and
-       Theory* 14 (2006) 237-262.
+    .. [1] This toolkit's bond-graph-to-Bayesian-network mapping (module references [1]);
+       Samantaray et al., *Simulation Modelling Practice and Theory* 14 (2006) 237-262.
 
     Examples
     --------

@@ -189,8 +189,8 @@ def write_report(
 
     References
     ----------
-    .. [1] DESIGN.md, "Results and storage" (a report is a folder with index.html,
-       Markdown, CSV tables and PNG figures).
+    .. [1] The product's results contract: a report is a folder with index.html,
+       Markdown, CSV tables and PNG figures.
     """
     out = Path(out_dir)
     if out.exists() and not out.is_dir():

@@ -369,8 +369,11 @@ def validate_structure(dag: Any) -> nx.DiGraph:
 
     References
     ----------
-    .. [1] REFERENCES.md, section C.1 (mapping recipe from a bond graph to a Bayesian
-       network).
+    .. [1] the bond-graph-to-Bayesian-network mapping of this toolkit (its own design, not one
+       paper: component-health roots, deviation nodes on the causal paths of the
+       diagnostic bond graph, residual evidence nodes, FSM marks as parent sets),
+       after Wu, Jiang, Lu, Zhou, *Mathematical Problems in Engineering*, 2015, and
+       Samantaray et al., *Simulation Modelling Practice and Theory* 14 (2006) 237-262.
     """
     if not isinstance(dag, nx.DiGraph) and isinstance(getattr(dag, "digraph", None), nx.DiGraph):
         dag = dag.digraph  # a prognosis.dag.PropagationDAG (a higher layer: not imported)
