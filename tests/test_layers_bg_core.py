@@ -1,6 +1,6 @@
 """The import order inside bg_core, as an explicit ordered list of layers.
 
-STYLE.md section 2: exceptions <- types <- elements <- graph <- causality <- equations <-
+The house layer order: exceptions <- types <- elements <- graph <- causality <- equations <-
 {simulate, arr} <- fsm, with io, examples and interop on top and nothing in the core
 importing them; fileio is a leaf.  ``LAYERS`` below encodes the real layer of every
 module of ``bg_core``, lowest first.  A module may import (at module level or inside a
@@ -282,7 +282,7 @@ def test_no_module_imports_underscore_names_of_another(bg_core_sources):
 
 
 def test_style_order_of_the_core_is_kept():
-    """The order STYLE.md section 2 names appears in LAYERS in that order."""
+    """The house layer order of the core appears in LAYERS in that order."""
     level = {m: k for k, (_, ms) in enumerate(LAYERS) for m in ms}
     chain = ["exceptions", "types", "elements", "graph", "causality", "equations"]
     ks = [level[f"bg_core.{m}"] for m in chain]

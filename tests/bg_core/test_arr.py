@@ -83,7 +83,8 @@ def relative(res) -> np.ndarray:
 
 @pytest.mark.parametrize("name", [m for m in MODELS if m != "dissertation_emu"])
 def test_number_of_arrs_is_the_structural_redundancy(name):
-    """#ARR = structural redundancy (REFERENCES B.4 counting rule) on every shipped model
+    """#ARR = structural redundancy (#sensors minus the unknown inputs they replace, when every
+    unknown is eliminable; Samantaray et al., SIMPAT 14 (2006)) on every shipped model
     whose unknowns are all eliminable; nothing is left incomplete or silently dropped."""
     arrs = arrs_of(name)
     assert len(arrs) == arrs.structural_redundancy == structural_redundancy(arrs.dbg)
@@ -105,7 +106,7 @@ def test_models_without_sensors_have_no_arr():
 
 
 def test_dc_motor_arrs_are_the_parity_relations():
-    """REFERENCES G.1 (Isermann, Fault-Diagnosis Applications, 2011, sec. 6.1): the two
+    """Isermann, Fault-Diagnosis Applications, Springer 2011, sec. 6.1: the two
     ARRs of the DC motor equal the structured parity relations
     r1 = U - R_A I_A - L_A dI_A/dt - Psi w and r2 = Psi I_A - J dw/dt - b w - T_L."""
     arrs = arrs_of("dc_motor")
@@ -121,7 +122,7 @@ def test_dc_motor_arrs_are_the_parity_relations():
 
 
 def test_two_tank_arrs_are_the_junction_balances():
-    """REFERENCES G.2 (Ould Bouamama et al., ICBGM'03; CEP 13 (2005) 875-891): with two
+    """Ould Bouamama et al., ICBGM'03 (2003); CEP 13 (2005) 875-891: with two
     pressure sensors, ARR1 (0_1): Qp - C1 dp1/dt - (p1 - p2)/R12 = 0 and
     ARR2 (0_2): (p1 - p2)/R12 - C2 dp2/dt - p2/R2 = 0."""
     arrs = arrs_of("two_tank")
@@ -134,7 +135,7 @@ def test_two_tank_arrs_are_the_junction_balances():
 def test_derivative_causality_is_preferred():
     """A series RLC with its current measured only: the capacitor takes derivative
     causality (its effort from the loop balance), so the ARR needs d^2i/dt^2 but no
-    initial value (preferred derivative causality, REFERENCES B.4 step 1)."""
+    initial value (preferred derivative causality, Samantaray et al., SIMPAT 14 (2006))."""
     arrs = derive_arrs(model("series_rlc"), sensors=["i"])
     (a,) = arrs
     E, i, R, L, C = sympy.symbols("E i R L C")
@@ -145,7 +146,7 @@ def test_derivative_causality_is_preferred():
 def test_integral_causality_where_the_structure_needs_it():
     """The two tanks with only the flow between them measured: the level of tank 1 can
     only be integrated from the pump flow, so C1 stays in integral causality and its
-    initial charge is an explicit symbol (Samantaray et al. 2006; REFERENCES B.4)."""
+    initial charge is an explicit symbol (Samantaray et al., SIMPAT 14 (2006) 237-262)."""
     bg = model("two_tank")
     arrs = derive_arrs(bg, sensors=[Sensor("q12", ElementKind.DF, "v_12")])
     (a,) = arrs
@@ -162,7 +163,7 @@ def test_integral_causality_where_the_structure_needs_it():
 
 
 def test_unknown_input_costs_one_arr():
-    """A measured source treated as unknown (REFERENCES B.4 counting rule): the
+    """A measured source treated as unknown costs one ARR (structural redundancy): the
     three-tank's inflow q0 known gives 3 ARRs (one the source-versus-sensor check),
     unknown gives 2, at the 0-junctions of tanks 2 and 3."""
     bg = model("three_tank")
@@ -193,7 +194,7 @@ def test_an_input_declared_unknown_in_the_model_file_is_eliminated():
 
 
 def test_algebraic_loop_is_solved():
-    """The series resistors (REFERENCES G.3 d) with a current sensor: the loop
+    """The series resistors (Se-1-R1-0-R2, SCAP step 3) with a current sensor: the loop
     f = (E - R2 f)/R1 is solved, giving one ARR E - (R1 + R2) i = 0."""
     bg = model("series_resistors")
     s = Sensor("i_s", ElementKind.DF, "j1")
@@ -279,7 +280,7 @@ def _params(name, factors):
 @RANDOM
 @given(factors=st.lists(st.floats(0.7, 1.3), min_size=8, max_size=8))
 def test_residuals_vanish_on_fault_free_data(name, factors):
-    """Every ARR is ~0 on fault-free simulations (STYLE.md property list), for random
+    """Every ARR is ~0 on fault-free simulations (a house property test), for random
     parameter values; evaluated with those same values."""
     params = _params(name, factors)
     df = simulate_frame(name, params)
@@ -306,7 +307,7 @@ def test_traction_residuals_vanish_on_fault_free_data(factors):
 
 
 def test_dissertation_residuals_vanish_after_the_start_up_transient():
-    """The source dissertation's model (DISSERTATION.md) is stiff: with 200 stator turns
+    """The source dissertation's model (its table 5.1) is stiff: with 200 stator turns
     against a core resistance below 0.5 ohm, its electrical start-up transient lasts tens
     of microseconds.  After it (t >= 1 s), with the integrators and observers started from
     the simulated states (``initial=``), the ARRs vanish: to round-off for those with one
@@ -333,7 +334,7 @@ def test_dissertation_residuals_vanish_after_the_start_up_transient():
 
 def test_implicit_creep_residual_vanishes_and_responds_to_its_faults():
     """The EMU drive's derivative-causality residual that leaves the wheel-speed sensor
-    out (REFERENCES B.4 step 4: a law with no closed-form inverse kept as a numerically
+    out (a law with no closed-form inverse kept as a numerically
     computed quantity, Samantaray et al. 2006): the creep force from the car's equation
     of motion, the creep velocity as the implicit root of the creep law, the wheel speed
     from it and the train speed, and the mesh twist rate from the wheel and gear inertias

@@ -18,7 +18,7 @@ from tests.bg_core.test_arr import MODELS, arrs_of, evaluator, model, simulate_f
 
 
 def test_rows_columns_and_contract():
-    """DESIGN.md's JSON contract: residuals, faults, signature (0/1 per residual), Mb, Ib."""
+    """The JSON contract of ``prognosis fsm``: residuals, faults, signature (0/1), Mb, Ib."""
     fsm = fault_signature_matrix(arrs_of("dc_motor"))
     assert fsm.faults == ("Ra", "La", "Psi", "J", "b", "U", "TL", "i_a", "w")
     assert fsm.kinds[:5] == ("parameter",) * 5 and fsm.kinds[5:7] == ("input",) * 2
@@ -90,7 +90,8 @@ def test_heat_map(tmp_path):
 
 
 def test_importing_the_diagnosis_modules_loads_no_pandas_or_matplotlib():
-    """STYLE.md meta-test, for the diagnosis modules (the toolbox bridge included)."""
+    """House rule: importing the core leaves pandas, pgmpy and matplotlib unloaded; here for
+    the diagnosis modules (the toolbox bridge included)."""
     code = ("import sys, bg_core, bg_core.dbg, bg_core.arr, bg_core.fsm, bg_core.residuals, "
             "bg_core.placement, bg_core.interop.fdt; "
             "print([m for m in ('pandas', 'matplotlib', 'faultdiagnosistoolbox') "
@@ -131,7 +132,7 @@ def _inject(name, fault, kind, df, npts, factor):
 @pytest.mark.parametrize("name", [m for m in ("dc_motor", "two_tank", "series_rlc",
                                               "three_tank", "emu_traction") if m in MODELS])
 def test_single_faults_move_exactly_their_residuals(name):
-    """STYLE.md property: injecting fault f moves exactly the residuals marked 1 in its
+    """House property: injecting fault f moves exactly the residuals marked 1 in its
     row.  Parameters are multiplied by 1.5 (3 for the traction drive, whose friction and
     gear inertias are weakly expressed in a short run) and re-simulated; inputs and
     sensors get an offset plus a drift (a constant bias is invisible to an ARR that only

@@ -195,7 +195,8 @@ def test_observer_and_integral_initial_values():
 # ----------------------------------------------------------------------------------
 
 def test_fixed_thresholds_k_sigma_and_quantile():
-    """REFERENCES B.6.1: k-sigma and a quantile that sets the false-alarm rate."""
+    """Fixed thresholds from healthy runs: k-sigma and a quantile that sets the false-alarm
+    rate."""
     rng = np.random.default_rng(1)
     r = rng.normal(0.0, 0.2, size=(200000, 2))
     th = fixed_thresholds(r, k=3.0, names=["a", "b"])
@@ -208,7 +209,9 @@ def test_fixed_thresholds_k_sigma_and_quantile():
 
 
 def test_adaptive_thresholds_follow_the_tolerances(motor_data):
-    """REFERENCES B.6.2 (Djeziri et al. 2007): a(t) = sum |dr/dtheta| tol |theta|; for the
+    """Djeziri, Merzouki, Ould Bouamama, Dauphin-Tanguy, "Robust fault diagnosis by using
+    bond graph approach", IEEE/ASME Trans. Mechatronics 12(6) (2007) 599-611 (first-order
+    form): a(t) = sum |dr/dtheta| tol |theta|; for the
     DC motor's ARR1 that is |i| tol_R R + |di/dt| tol_L L + |w| tol_Psi Psi."""
     arrs = arrs_of("dc_motor")
     ad = adaptive_thresholds(arrs, motor_data)
@@ -231,7 +234,7 @@ def test_adaptive_thresholds_follow_the_tolerances(motor_data):
 
 def test_coherence_and_isolation_of_an_armature_fault():
     """An armature-resistance fault fires ARR1 only; the candidates are the faults with
-    signature (1, 0): Ra, La and U (REFERENCES G.1: not isolable)."""
+    signature (1, 0): Ra, La and U (Isermann 2011, sec. 6.1: not isolable)."""
     arrs = arrs_of("dc_motor")
     nominal = evaluate_residuals(evaluator("dc_motor"), simulate_frame("dc_motor"))
     th = fixed_thresholds(nominal, k=6.0)

@@ -88,7 +88,7 @@ def test_unreachable_scheduler_is_a_campaign_error(campaign, tmp_path):
 
 def test_the_real_evaluator_on_dask_equals_the_in_process_run(cluster, tmp_path):
     """``prognosis campaign --scheduler ADDRESS`` with the compiled evaluator (DC motor,
-    REFERENCES G.1) stores exactly the rows of an in-process run with the same seed:
+    Isermann 2011, sec. 6.1) stores exactly the rows of an in-process run with the same seed:
     the evaluator is pickled to the workers, which compile (or load) the kernel there."""
     from prognosis.cli import main
     from tests.prognosis.test_cli_pipeline import FAULTS

@@ -1,4 +1,4 @@
-"""``prognosis query`` and ``prognosis paths``: the JSON contract of DESIGN.md, answers
+"""``prognosis query`` and ``prognosis paths``: their JSON contract, answers
 checked against brute-force enumeration, foreign BIF files, alarm logs and bad input."""
 
 from __future__ import annotations

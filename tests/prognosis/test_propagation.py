@@ -1,8 +1,9 @@
 """Tests of the fault-propagation DAG (prognosis.propagation).
 
-Hand-checked cases (REFERENCES.md G, signal graphs of the diagnostic bond graphs):
+Hand-checked cases (signal graphs of the diagnostic bond graphs):
 
-G.1 DC motor, variables ``i_arm = f[j_a]`` (armature current) and ``omega = f[j_m]``
+G.1 DC motor (Isermann, Fault-Diagnosis Applications, 2011, sec. 6.1), variables
+``i_arm = f[j_a]`` (armature current) and ``omega = f[j_m]``
 (speed).  Causal paths: Ra -> e[b2] -> ARR_j_a; La -> p_L_a -> e[b3] -> ARR_j_a;
 Psi -> e[b4] -> ARR_j_a and Psi -> e[b5] -> ARR_j_m; J -> p_J_r -> e[b6] -> ARR_j_m;
 b -> e[b7] -> ARR_j_m; i_a -> f[j_a] -> {e[b2], p_L_a, e[b5]} -> both ARRs;
@@ -15,7 +16,8 @@ have no component tag and are left out).  Edges::
 
 which is the FSM of G.1 (Ra, La 10; Psi 11; J, b 01; Df_i, Df_w 11).
 
-G.2 two tanks, variables ``p_1 = e[j_1]`` (tank-1 pressure) and ``Q_12 = f[v_12]``
+G.2 two tanks (Ould Bouamama et al., ICBGM'03, 2003), variables ``p_1 = e[j_1]``
+(tank-1 pressure) and ``Q_12 = f[v_12]``
 (valve flow).  Paths: C1 -> q_C1 -> f[b2] -> ARR_j_1; C2 -> q_C2 -> f[b6] -> ARR_j_2;
 R12 -> f[v_12] -> both; R2 -> f[v_2] -> ARR_j_2; Qp -> f[b1] -> ARR_j_1;
 p1 -> e[j_1] -> q_C1 -> f[b2] -> ARR_j_1 and p1 -> e[j_1] -> e[b4] -> f[v_12] -> both;
@@ -250,7 +252,7 @@ def test_emu_with_catalogue():
 
 def test_fsm_edges_make_every_marked_pair_a_parent_and_keep_the_ancestors():
     """With ``fsm_edges`` each residual's parents include every component the FSM marks
-    for it (REFERENCES C.1 item 2), the paths through variables stay, nothing else is
+    for it (the FSM as parent set), the paths through variables stay, nothing else is
     added, and the ancestor relation is still the component-level FSM."""
     arrs = _arrs("emu_traction")
     cat = catalogue_from_dict(EMU_CATALOGUE, source="test.toml")

@@ -1,4 +1,6 @@
-"""Literature causality and state-equation cases (REFERENCES G.1 and G.3)."""
+"""Literature causality and state-equation cases (Isermann, *Fault-Diagnosis Applications*,
+2011, sec. 6.1; Karnopp, Margolis, Rosenberg, *System Dynamics*, 5th ed., Wiley 2012; Borutzky,
+*Bond Graph Methodology*, Springer 2010)."""
 
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ def _same(a, b):
 
 def test_series_rlc():
     """Series RLC: two integral states, no loop (Karnopp, Margolis, Rosenberg,
-    *System Dynamics* 5th ed., sec. 5.2; REFERENCES G.3 (a)).
+    *System Dynamics* 5th ed., sec. 5.2).
 
     dp/dt = E - (R/L) p - q/C,  dq/dt = p/L.
     """
@@ -44,7 +46,7 @@ def test_series_rlc():
 def test_two_inertias_derivative_causality():
     """Two inertias on one 1-junction: one is forced into derivative causality, leaving
     one state with the inertia I1 + I2 (Borutzky, *Bond Graph Methodology*, 2010,
-    sec. 4.3; REFERENCES G.3 (b))."""
+    sec. 4.3)."""
     bg, ca, eqs = _eqs("two_inertias")
     assert ca.derivative == ("I2",)
     assert ca.storage["I2"] is StorageForm.DERIVATIVE
@@ -59,7 +61,7 @@ def test_two_inertias_derivative_causality():
 
 def test_parallel_resistors_no_state():
     """Effort source on two parallel resistors: fully forced by the source, no state and
-    no loop (REFERENCES G.3 (c))."""
+    no loop (SCAP step 1 forces every bond; Karnopp, Margolis, Rosenberg)."""
     bg, ca, eqs = _eqs("parallel_resistors")
     assert eqs.n_states == 0 and eqs.algebraic_loops == () and ca.arbitrary == ()
     out = dict(zip(eqs.outputs, eqs.out, strict=True))
@@ -68,7 +70,8 @@ def test_parallel_resistors_no_state():
 
 def test_series_resistors_algebraic_loop():
     """Two series resistors across a 1-0 junction pair: SCAP step 3 is needed and closes a
-    linear algebraic loop whose solution is f = E/(R1 + R2) (REFERENCES G.3 (d))."""
+    linear algebraic loop whose solution is f = E/(R1 + R2) (Karnopp, Margolis,
+    Rosenberg, SCAP)."""
     bg, ca, eqs = _eqs("series_resistors")
     assert ca.arbitrary == ("R1",)
     assert len(eqs.algebraic_loops) == 1
@@ -80,8 +83,7 @@ def test_series_resistors_algebraic_loop():
 
 def test_dc_motor_a_matrix():
     """Integral SCAP on the DC motor of Isermann (*Fault-Diagnosis Applications*, 2011,
-    sec. 6.1) gives two states and A = [[-Ra/La, -Psi/J], [Psi/La, -b/J]]
-    (REFERENCES G.3 (e))."""
+    sec. 6.1) gives two states and A = [[-Ra/La, -Psi/J], [Psi/La, -b/J]]."""
     bg, ca, eqs = _eqs("dc_motor")
     assert [x.name for x in eqs.states] == ["p_L_a", "p_J_r"]
     a, b, c, d = linearize(eqs)
@@ -95,7 +97,7 @@ def test_dc_motor_a_matrix():
 
 
 def test_two_tank_equations():
-    """Two-tank system of Ould Bouamama et al. (ICBGM'03; REFERENCES G.2): two tank
+    """Two-tank system of Ould Bouamama et al. (ICBGM'03, 2003): two tank
     states, valve flow (p1 - p2)/R12."""
     bg, ca, eqs = _eqs("two_tank")
     q1, q2 = S("q_C1"), S("q_C2")

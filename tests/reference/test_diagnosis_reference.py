@@ -1,7 +1,7 @@
-"""Literature and cross-tool reference cases for the diagnosis: DC motor (REFERENCES G.1),
-two tanks (G.2), the three-tank system of Frisk et al. (2012), the Fault Diagnosis
-Toolbox's structural analyses on every shipped model, the source dissertation's model
-(G.5) and the EMU traction drive."""
+"""Literature and cross-tool reference cases for the diagnosis: DC motor (Isermann 2011,
+sec. 6.1), two tanks (Ould Bouamama et al. 2003), the three-tank system of Frisk et al.
+(2012), the Fault Diagnosis Toolbox's structural analyses on every shipped model, the
+source dissertation's model and the EMU traction drive."""
 
 from __future__ import annotations
 
@@ -26,13 +26,13 @@ WITH_ARRS = [m for m in MODELS if m not in ("two_inertias", "parallel_resistors"
 
 
 # ----------------------------------------------------------------------------------
-# REFERENCES G.1: DC motor (Isermann 2011)
+# DC motor (Isermann, Fault-Diagnosis Applications, Springer 2011, sec. 6.1)
 # ----------------------------------------------------------------------------------
 
 def test_dc_motor_fsm():
-    """REFERENCES G.1 [D]: FSM (ARR1 ARR2 | Mb Ib): U 10|10, R_A 10|10, L_A 10|10,
-    Psi 11|10, J 01|10, b 01|10, T_L 01|10, Df_i 11|10, Df_w 11|10: all detectable, none
-    isolable, three signature classes."""
+    """Isermann 2011 sec. 6.1 by the published procedure: FSM (ARR1 ARR2 | Mb Ib):
+    U 10|10, R_A 10|10, L_A 10|10, Psi 11|10, J 01|10, b 01|10, T_L 01|10, Df_i 11|10,
+    Df_w 11|10: all detectable, none isolable, three signature classes."""
     fsm = fault_signature_matrix(arrs_of("dc_motor"))
     table = {"U": (1, 0), "Ra": (1, 0), "La": (1, 0), "Psi": (1, 1), "J": (0, 1),
              "b": (0, 1), "TL": (0, 1), "i_a": (1, 1), "w": (1, 1)}
@@ -42,7 +42,7 @@ def test_dc_motor_fsm():
 
 
 def test_dc_motor_armature_resistance_step():
-    """REFERENCES G.1: a step dR of the armature resistance at t_s moves Isermann's parity
+    """Isermann 2011, sec. 6.1: a step dR of the armature resistance at t_s moves Isermann's parity
     residual r1 = L_A dI/dt + R_A I + Psi w - U by -dR*i and leaves r2 at zero, on
     simulated data (nominal parameters in the residuals).  Our ARR1 is the junction
     balance U - R_A i - L_A di/dt - Psi w, i.e. -r1, so it moves by +dR*i."""
@@ -69,11 +69,11 @@ def test_dc_motor_armature_resistance_step():
 
 
 # ----------------------------------------------------------------------------------
-# REFERENCES G.2: two tanks (Ould Bouamama et al. 2003/2005)
+# Two tanks (Ould Bouamama et al., ICBGM'03, 2003; CEP 13 (2005) 875-891)
 # ----------------------------------------------------------------------------------
 
 def test_two_tank_fsm():
-    """REFERENCES G.2 [D]: FSM Qp 10, C1 10, R12 11, C2 01, R2 01, De1 11, De2 11;
+    """By the published procedure: FSM Qp 10, C1 10, R12 11, C2 01, R2 01, De1 11, De2 11;
     Mb all 1, Ib all 0; classes {Qp, C1}, {R12, De1, De2}, {C2, R2}."""
     fsm = fault_signature_matrix(arrs_of("two_tank"))
     table = {"Qp": (1, 0), "C1": (1, 0), "R12": (1, 1), "C2": (0, 1), "R2": (0, 1),
@@ -105,7 +105,7 @@ def test_three_tank_isolability_equals_the_toolbox(ours, theirs):
     SMC-A 42(5) (2012) 1216-1229, the three-tank example: the isolability of our extended
     residual set (bond-graph model, q0 unknown and measured by y3) equals the toolbox's
     analysis of its own model, in mixed and in derivative causality; the base ARRs sit at
-    the 0-junctions of tanks 2 and 3 (REFERENCES B.4)."""
+    the 0-junctions of tanks 2 and 3 (Samantaray et al., SIMPAT 14 (2006))."""
     bg = model("three_tank")
     base = derive_arrs(bg, unknown_inputs=["q0"])
     assert [a.source for a in base] == ["T2", "T3"]
@@ -187,16 +187,16 @@ def test_base_set_isolability_is_the_toolbox_on_the_same_arrs():
 
 
 # ----------------------------------------------------------------------------------
-# REFERENCES G.5: the source dissertation's model (seven De sensors)
+# The source dissertation's model (seven De sensors, its section 6.1 ARRs)
 # ----------------------------------------------------------------------------------
 
 @pytest.mark.skipif("dissertation_emu" not in MODELS, reason="model not there yet")
 def test_dissertation_seven_sensors_seven_arrs():
-    """REFERENCES G.5 and DISSERTATION.md sec. 8 and 12.2: seven effort detectors give
+    """The source dissertation, chapter 4 and section 6.1: seven effort detectors give
     seven ARRs, three of them the trivial supply-versus-sensor checks (Arr4, Arr5, Arr7),
     with both derivatives and integrals of measured signals; Mb = 1 for the stator, rotor,
     gearbox and wheel components, and for every one of their parameters except those of
-    the four inert storage elements (sec. 4: their states never move)."""
+    the four inert storage elements (their appendix equations: d/dt = 0)."""
     arrs = arrs_of("dissertation_emu")
     assert len(arrs) == 7 == arrs.structural_redundancy and not arrs.incomplete
     assert len(arrs.dbg.sensors) == 7

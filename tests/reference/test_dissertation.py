@@ -1,12 +1,12 @@
-"""The source dissertation's EMU traction bond graph, rebuilt (DISSERTATION.md; REFERENCES G.5).
+"""The source dissertation's EMU traction bond graph (built there in SYMBOLS), rebuilt.
 
 ``data/models/dissertation_emu.toml`` must reproduce the published structure: 29 states
-(25 dynamic, 4 inert), state equations identical to the transcription of the appendix
-(DISSERTATION.md sec. 5.1, with the loop variables of sec. 6 and appendix B) and to its
-compact form (sec. 5.2), the five parameter-free invariants (sec. 5.3) and exactly five
-zero eigenvalues with the trial parameters (sec. 5.3, 11), table 5.1's parameters and the
-seven effort sensors De1-De7 (sec. 12.2); it must run and report the quantities of the
-source's figures 5.1-5.6 (sec. 10).
+(25 dynamic, 4 inert), state equations identical to the transcription of its appendix
+state equations (with the algebraic-loop variables ID1-ID6 printed there, ID3 in its 51
+terms) and to a compact equivalent form, the five parameter-free invariants those
+equations imply and exactly five zero eigenvalues with trial parameter values, table
+5.1's parameters and the seven effort sensors De1-De7 of its section 6.1 ARRs; it must run
+and report the quantities of the source's figures 5.1-5.6 (chapter 5).
 
 Names: the dissertation's ``motorel1_P15`` is our state ``motorel1.p_I15``, its
 ``motorel1_Q5`` our ``motorel1.q_C5``, its parameter ``gearbox1_K4`` our
@@ -34,7 +34,7 @@ MODEL = MODEL_DIR / "dissertation_emu.toml"
 PREFIXES = ("motorel1", "motorme1", "gearbox1", "WHEEL11", "WHEEL12", "BOGIE11",
             "voltage1", "voltage2", "voltage3")
 
-#: DISSERTATION.md sec. 4: the 29 states, in the appendix's order.
+#: The 29 states of the source's appendix state equations, in the appendix's order.
 STATES = (
     "P15", "P14", "WHEEL12_P16", "WHEEL12_Q15", "WHEEL11_P16", "WHEEL11_Q15", "BOGIE11_P25",
     "BOGIE11_P17", "BOGIE11_P5", "BOGIE11_Q21", "BOGIE11_Q11", "BOGIE11_Q8", "BOGIE11_Q3",
@@ -45,7 +45,7 @@ STATES = (
 )
 INERT = ("motorme1_Q66", "motorme1_Q65", "motorel1_P57", "motorel1_P56")
 
-#: DISSERTATION.md sec. 5.3: the five conserved quantities.
+#: The five conserved quantities implied by the appendix state equations.
 INVARIANTS = (
     "P14 - WHEEL11_P16",
     "P15 - WHEEL12_P16",
@@ -55,7 +55,7 @@ INVARIANTS = (
     " - (BOGIE11_Q11 + BOGIE11_Q21/BOGIE11_tf4)",
 )
 
-#: DISSERTATION.md sec. 5.2, the compact form, with the prefixes written out.  ID3 and ID4
+#: A compact form equivalent to the appendix equations, with the prefixes written out.  ID3 and ID4
 #: are implicit (the algebraic loop); they are solved from their two equations.
 COMPACT_DEFS = (
     ("i1", "motorel1_P15/motorel1_M15"), ("i2", "motorel1_P27/motorel1_M27"),
@@ -109,8 +109,9 @@ COMPACT_RATES = (
     ("motorme1_Q65", "0"), ("motorme1_Q66", "0"), ("motorel1_P56", "0"), ("motorel1_P57", "0"),
 )
 
-#: DISSERTATION.md sec. 5.1: the 29 transcribed state equations (the OCR repairs of its
-#: appendix A applied; the last one, d(motorel1_Q5)/dt, is inferred there by symmetry).
+#: The source's appendix: the 29 transcribed state equations (text-extraction errors
+#: repaired; the last one, d(motorel1_Q5)/dt, lost in the surviving text, is inferred by
+#: symmetry with d(motorel1_Q40)/dt).
 EQ_5_1 = (
     (
         "d(P15)/dt = 1/WHEEL12_TF*(-gearbox1_K11*gearbox1_Q11 - ID5 - 1/gearbox1_m*(-ID6 - "
@@ -275,7 +276,7 @@ EQ_5_1 = (
     ),
 )
 
-#: DISSERTATION.md sec. 6 (ID1, ID2, ID4, ID5, ID6) and appendix B (the 51 terms of ID3),
+#: The source's appendix: ID1, ID2, ID4, ID5, ID6 and the 51 terms of ID3,
 #: in evaluation order.
 ID_DEFS = (
     ("ID1", (
@@ -535,7 +536,7 @@ def model():
 
 
 def test_structure_29_states_25_dynamic(independent):
-    """29 states, all in integral causality, 4 of them inert (DISSERTATION.md sec. 3.3, 4).
+    """29 states, all in integral causality, 4 of them inert (source appendix).
 
     The inert states have a derivative identically zero and appear in no other equation;
     the remaining 25 are the dynamic states of the appendix.
@@ -559,8 +560,8 @@ def test_structure_29_states_25_dynamic(independent):
 def test_equations_match_transcription_5_1(independent, seed):
     """Identity with the transcribed appendix equations at random rational points.
 
-    DISSERTATION.md sec. 5.1 (29 equations), with ID1, ID2, ID4, ID5, ID6 as printed in
-    sec. 6 and the 51-term ID3 of appendix B.  Exact rational arithmetic: a mismatch of
+    The source's appendix (29 equations), with ID1, ID2, ID4, ID5, ID6 as printed there
+    and its 51-term ID3.  Exact rational arithmetic: a mismatch of
     any term, sign or element position shows as a nonzero difference.
     """
     _bg, eqs = independent
@@ -584,7 +585,7 @@ def test_equations_match_transcription_5_1(independent, seed):
 
 @pytest.mark.parametrize("seed", [4, 5])
 def test_equations_match_compact_form_5_2(independent, seed):
-    """Identity with the compact form of DISSERTATION.md sec. 5.2 (loop solved directly)."""
+    """Identity with the compact equivalent form (loop solved directly)."""
     _bg, eqs = independent
     point = _random_point(eqs, random.Random(seed))
     texts = [d for _, d in COMPACT_DEFS] + list(COMPACT_LOOP) + [r for _, r in COMPACT_RATES]
@@ -606,7 +607,7 @@ def test_equations_match_compact_form_5_2(independent, seed):
 
 @pytest.mark.parametrize("seed", [6, 7])
 def test_five_invariants_symbolic(independent, seed):
-    """The five conserved quantities of DISSERTATION.md sec. 5.3 have zero derivative.
+    """The five conserved quantities of the appendix equations have zero derivative.
 
     d/dt I = grad(I) . f(x) vanishes at random rational points for every parameter value.
     """
@@ -621,7 +622,9 @@ def test_five_invariants_symbolic(independent, seed):
 
 
 def test_five_zero_eigenvalues(model):
-    """With the trial parameters the 25 dynamic states have rank 20 (DISSERTATION.md 5.3, 11).
+    """With trial parameters the 25 dynamic states have rank 20 (five invariants).
+
+    The trial values: table 5.1 where given, unlisted resistances 0.3, all else 1.
 
     The model is linear with constant coefficients; its Jacobian, restricted to the 25
     dynamic states, has exactly five zero eigenvalues: the five invariants.  The rank is
@@ -641,7 +644,7 @@ def test_five_zero_eigenvalues(model):
 
 
 def test_parameters_and_sensors(model):
-    """Table 5.1 parameters and the seven effort detectors (DISSERTATION.md sec. 9, 12.2)."""
+    """Table 5.1 parameters and the seven effort detectors (source section 6.1)."""
     bg, eqs = model
     p = eqs.param_dict()
     table = {
@@ -676,13 +679,14 @@ def _settling_time(t: np.ndarray, y: np.ndarray, band: float = 0.02) -> float:
 
 
 def test_figures_5_1_to_5_6(model, tmp_path):
-    """The quantities of the source's figures 5.1-5.6 (DISSERTATION.md sec. 10, 11).
+    """The quantities of the source's figures 5.1-5.6 (chapter 5).
 
-    Trial simulation of sec. 11: zero initial state, Radau, 200 s.  Reported: motor shaft
-    momentum (motorme1_P68), motor output torque (De6 = d(P68)/dt), force on the bogie,
-    wheel momentum (WHEEL11_P16) and tractive force (De7 = d(WHEEL11_P16)/dt), the last two
-    overlaid.  As sec. 11 found with these values, the mechanical states settle (2 %) in
-    tens of seconds, the wheel after the motor shaft, and the wheel effort starts with the
+    Trial simulation (trial values: table 5.1 where given, unlisted resistances 0.3, all
+    else 1): zero initial state, Radau, 200 s.  Reported: motor shaft momentum
+    (motorme1_P68), motor output torque (De6 = d(P68)/dt), force on the bogie, wheel
+    momentum (WHEEL11_P16) and tractive force (De7 = d(WHEEL11_P16)/dt), the last two
+    overlaid.  As a first trial run found with these values, the mechanical states settle
+    (2 %) in tens of seconds, the wheel after the motor shaft, and the wheel effort starts with the
     opposite sign to the motor torque.  (With this criterion the motor shaft momentum
     settles at about 46 s, the source's 46.02 s; the wheel momentum at about 48 s, the
     source's 70.12 s; the source's unlisted values are not known.)
@@ -701,7 +705,7 @@ def test_figures_5_1_to_5_6(model, tmp_path):
     bogie = res["F_bogie"]
     for y in (p68, torque, p16, force, bogie):
         assert np.all(np.isfinite(y))
-    # force = d(momentum)/dt holds exactly in the model (sec. 10, last row)
+    # force = d(momentum)/dt holds exactly in the model (figures 5.5-5.6 overlay)
     scale = np.max(np.abs(force))
     assert np.max(np.abs(np.gradient(p16, t) - force)[5:-5]) < 1e-2 * scale
     assert np.max(np.abs(np.gradient(p68, t) - torque)[5:-5]) < 1e-2 * np.max(np.abs(torque))
@@ -740,7 +744,7 @@ def test_figures_5_1_to_5_6(model, tmp_path):
 
 
 def test_invariants_hold_along_a_trajectory(model):
-    """The sec. 5.3 invariants stay at their initial values in simulation (random start)."""
+    """The five invariants stay at their initial values in simulation (random start)."""
     _bg, eqs = model
     rng = np.random.default_rng(11)
     x0 = rng.normal(size=eqs.n_states)

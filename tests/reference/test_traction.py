@@ -1,9 +1,10 @@
 """Physical validation of the traction capsules and of ``data/models/emu_traction.toml``.
 
 Each test states its reference.  The machine is Krause's 500-hp, 2300-V, 4-pole, 60-Hz
-induction machine (REFERENCES F.3); its steady state comes from the per-phase equivalent
-circuit (:func:`bg_core.traction.equivalent_circuit`), an independent model of the same
-physics.  Test variants are assembled from the same capsules as the EMU model.
+induction machine (Krause, Wasynczuk, Sudhoff, *Analysis of Electric Machinery and Drive
+Systems*, parameter table); its steady state comes from the per-phase equivalent circuit
+(:func:`bg_core.traction.equivalent_circuit`), an independent model of the same physics.
+Test variants are assembled from the same capsules as the EMU model.
 """
 
 from __future__ import annotations
@@ -89,7 +90,9 @@ def fixed_speed():
 
 
 def test_emu_model_structure(emu):
-    """States, sensors and causality of the EMU drive (issue 4; REFERENCES F.1, I).
+    """States, sensors and causality of the EMU drive (issue 4; the dq model of
+    Krause, Wasynczuk, Sudhoff, *Analysis of Electric Machinery and Drive Systems*, as a
+    bond graph).
 
     Ten states, all motor states in integral causality (four flux linkages and the rotor
     momentum), the pinion and gear-wheel inertias folded into the rotor and the wheelset
@@ -120,7 +123,7 @@ def test_emu_model_takes_derivative_causality(emu):
     """Every storage element of the drive accepts derivative causality (diagnostic BG).
 
     Samantaray and Ould Bouamama, *Model-based Process Supervision*, ch. 4 (ARRs from the
-    bond graph in preferred derivative causality); REFERENCES F.1.  With an isolated
+    bond graph in preferred derivative causality); Krause et al. dq model.  With an isolated
     star point only two phase currents are independent, so two stator resistors go into
     conductance causality and the third into resistance causality.
     """
@@ -286,7 +289,8 @@ def _adhesion_peak_creep(V: float, p: dict[str, float]) -> float:
 def test_start_up_to_cruise(emu):
     """V/f start from rest to cruise: realistic times and effort, no slip runaway.
 
-    Checks against commuter-EMU practice (REFERENCES F.3; Krause et al. ch. 9 for constant
+    Checks against commuter-EMU practice (gear ratio 5-7.5, wheel radius 0.42-0.46 m,
+    10-15 t per motor; Krause et al. ch. 9 for constant
     V/f operation): the train reaches 60 km/h in 15-40 s and cruises near 80 km/h; the
     acceleration in the constant-flux range is 0.6-1.2 m/s^2 with a tractive effort per
     driven axle of 5-25 kN (adhesion used below 0.2); the motor's slip frequency stays well
