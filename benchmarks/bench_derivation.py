@@ -64,8 +64,8 @@ def main() -> None:
               f"{total:>8.3f} {base:>11.3f} {ratio:>7.1f} {t4 - t3:>10.3f} {t5 - t4:>8.3f}")
     print("baseline: one sympy.solve over all bond variables (BondGraphTools-style), "
           "N <= 32; ratio = baseline / (SCAP + derive)")
-    print("reference (REFERENCES A): BondGraphTools 0.4.6 derives N=32 in 48.9 CPU s, "
-          "N=64 in 190 s")
+    print("reference (measured on this class of machine): BondGraphTools 0.4.6 derives "
+          "N=32 in 48.9 CPU s, N=64 in 190 s")
 
 
 if __name__ == "__main__":

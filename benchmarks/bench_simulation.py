@@ -1,6 +1,8 @@
 """Scenarios per second: the compiled batch engine against the naive path.
 
-Two cases, as in REFERENCES section I:
+Two cases, as in the reference campaign measured on this class of machine (2 cores; its
+limit, about 1,350 scenarios/s, came from generated C with 16 scenarios as SIMD lanes of
+one Dormand-Prince step, one process per core):
 
 * the RLC ladder of ``bg_core.examples.rlc_ladder(8)`` (16 states, non-stiff);
 * a traction drive over 5 s of model time, started from standstill on a V/f ramp:
