@@ -1,7 +1,7 @@
 """The pgmpy adapter of :mod:`prognosis`: build, fit, read, write and query networks.
 
-This is the only module of the project that imports pgmpy (DESIGN "Imports go one
-way"; STYLE section 2).  It holds
+This is the only module of the project that imports pgmpy (the product rule that imports
+go one way, and the house layer order that keeps every pgmpy call in one adapter).  It holds
 
 - :func:`build_prognosis_network`, which assembles a validated
   :class:`~prognosis.network_model.PrognosisNetwork` (the container, re-exported here)

@@ -52,7 +52,7 @@ def two_fault_structure():
 
 
 def test_only_network_module_imports_pgmpy():
-    """DESIGN: pgmpy is imported in one adapter module only (prognosis/network.py)."""
+    """Product rule: pgmpy is imported in one adapter module only (prognosis/network.py)."""
     offenders = []
     for path in sorted(PACKAGE.rglob("*.py")):
         tree = ast.parse(path.read_text(encoding="utf-8"))
