@@ -83,8 +83,9 @@ def relative(res) -> np.ndarray:
 
 @pytest.mark.parametrize("name", [m for m in MODELS if m != "dissertation_emu"])
 def test_number_of_arrs_is_the_structural_redundancy(name):
-    """#ARR = structural redundancy (#sensors minus the unknown inputs they replace, when every
-    unknown is eliminable; Samantaray et al., SIMPAT 14 (2006)) on every shipped model
+    """#ARR = structural redundancy (the toolkit's counting rule after Samantaray et al., SIMPAT
+    14 (2006): #sensors minus the unknown inputs they replace, when every unknown is
+    eliminable) on every shipped model
     whose unknowns are all eliminable; nothing is left incomplete or silently dropped."""
     arrs = arrs_of(name)
     assert len(arrs) == arrs.structural_redundancy == structural_redundancy(arrs.dbg)

@@ -15,8 +15,8 @@ from tests.bg_core.test_arr import MODELS, model, simulate_frame
 
 
 def test_candidates_are_unmeasured_junctions():
-    """Khemliche, Ould Bouamama, Haffaf, Sensors and Actuators A 132 (2006) 547-556:
-    candidates are a De per 0-junction and a Df per 1-junction."""
+    """Candidates after Khemliche, Ould Bouamama, Haffaf, Sensors and Actuators A 132 (2006)
+    547-556: a De per 0-junction and a Df per 1-junction."""
     names = [c.name for c in sensor_candidates(model("dc_motor"))]
     assert names == []  # both 1-junctions already carry a Df
     assert [c.name for c in sensor_candidates(model("dc_motor"), include_measured=True)] == [

@@ -705,7 +705,7 @@ def test_figures_5_1_to_5_6(model, tmp_path):
     bogie = res["F_bogie"]
     for y in (p68, torque, p16, force, bogie):
         assert np.all(np.isfinite(y))
-    # force = d(momentum)/dt holds exactly in the model (figures 5.5-5.6 overlay)
+    # force = d(momentum)/dt holds exactly in the model (chapter 5 overlays the two)
     scale = np.max(np.abs(force))
     assert np.max(np.abs(np.gradient(p16, t) - force)[5:-5]) < 1e-2 * scale
     assert np.max(np.abs(np.gradient(p68, t) - torque)[5:-5]) < 1e-2 * np.max(np.abs(torque))
