@@ -50,7 +50,7 @@ are reported, with the load average before and after).
    largest absolute difference between the engines' posteriors is printed (it should
    be at the 1e-12 level: all three are exact).
 
-Targets (issue 6): at least 500 scenarios/s on 2 cores including residual evaluation
+Targets: at least 500 scenarios/s on 2 cores including residual evaluation
 (a reference campaign on this machine found about 1,350/s as the simulation limit), a full
 posterior under 2 ms on the drive network and under 50 ms on the 16-drive network.
 With the defaults the run takes about two to four minutes.  No figure is asserted.

@@ -100,7 +100,7 @@ def _invert(law_expr: sympy.Expr, out_sym: sympy.Expr, var: sympy.Symbol, what: 
             f"({len(sols)} solutions found), but causality needs the inverse; "
             "write the law the other way round or change the structure"
         )
-    return sols[0].xreplace({target: out_sym})  # type: ignore[no-any-return]
+    return sols[0].xreplace({target: out_sym})
 
 
 class _Builder:
@@ -123,7 +123,7 @@ class _Builder:
         self._nder += 1
         sym = sympy.Symbol(f"$d{self._nder}")
         self.derivs.append((sym, expr, el))
-        return scale * sym  # type: ignore[no-any-return]
+        return scale * sym
 
     def build(self) -> CausalEquations:
         for name, el in self.bg.elements.items():
@@ -325,7 +325,7 @@ def _inverse(m: sympy.Matrix, name: str) -> sympy.Matrix:
     inv = inv.applyfunc(sympy.cancel) if m.shape[0] <= 4 else inv
     if any(x.has(sympy.zoo, sympy.nan) for x in inv):
         raise StructuralError(f"field {name!r}: its matrix is singular")
-    return inv  # type: ignore[no-any-return]
+    return inv
 
 
 def causal_equations(bg: BondGraph, ca: CausalAssignment) -> CausalEquations:

@@ -58,7 +58,7 @@ def linearize(
         j = m.jacobian(v)
         j = j.xreplace({k: sympy.Integer(0) if val == 0 else sympy.Float(val)
                         for k, val in point.items()})
-        return j.applyfunc(sympy.cancel)  # type: ignore[no-any-return]
+        return j.applyfunc(sympy.cancel)
 
     return jac(f, x), jac(f, u), jac(y, x), jac(y, u)
 

@@ -22,7 +22,7 @@ __all__ = ["T", "D", "Int", "ImplicitRoot", "implicit_root", "initial_symbol"]
 T = sympy.Symbol("t")
 
 
-class D(sympy.Function):
+class D(sympy.Function):  # type: ignore[misc]
     """Time derivative of a signal, ``D(x) = dx/dt``.
 
     A linear operator on measured signals: parameters are moved outside it when ARRs are
@@ -53,7 +53,7 @@ class D(sympy.Function):
         return rf"\frac{{d}}{{dt}}\left({inner}\right)"
 
 
-class Int(sympy.Function):
+class Int(sympy.Function):  # type: ignore[misc]
     """Time integral of a signal from the start of the record, ``Int(x) = int_0^t x dtau``.
 
     The initial value of the integrated storage state is a separate symbol
@@ -77,7 +77,7 @@ class Int(sympy.Function):
         return rf"\int_0^t {printer._print(self.args[0])}\,d\tau"
 
 
-class ImplicitRoot(sympy.Function):
+class ImplicitRoot(sympy.Function):  # type: ignore[misc]
     """A variable defined implicitly by ``G(x, args) = 0`` and solved numerically.
 
     Base class of the functions made by :func:`implicit_root`; each subclass holds one

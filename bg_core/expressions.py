@@ -464,12 +464,12 @@ class _Builder:
                 raise self.fail(f"comparison {op.__name__} is not allowed (use <, <=, >, >=)")
             a = self.build(node.left, d)
             b = self.build(node.comparators[0], d)
-            return _CMP[op](self._as_value(a), self._as_value(b))  # type: ignore[no-any-return]
+            return _CMP[op](self._as_value(a), self._as_value(b))
         if isinstance(node, ast.BoolOp):
             vals = [self._as_bool(self.build(v, d)) for v in node.values]
             if isinstance(node.op, ast.And):
-                return sympy.And(*vals)  # type: ignore[no-any-return]
-            return sympy.Or(*vals)  # type: ignore[no-any-return]
+                return sympy.And(*vals)
+            return sympy.Or(*vals)
         if isinstance(node, ast.IfExp):
             cond = self._as_bool(self.build(node.test, d))
             return sympy.Piecewise(
@@ -548,7 +548,7 @@ class _Builder:
     def _as_value(x: sympy.Basic) -> sympy.Expr:
         if isinstance(x, sympy.logic.boolalg.Boolean) and not isinstance(x, sympy.Expr):
             return sympy.Piecewise((1, x), (0, True))
-        return x  # type: ignore[return-value]
+        return x
 
     def _as_bool(self, x: sympy.Basic) -> sympy.Basic:
         if isinstance(x, sympy.logic.boolalg.Boolean):

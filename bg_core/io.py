@@ -35,6 +35,7 @@ import sympy
 from bg_core.elements import (
     ELEMENT_SPECS,
     LAW_SYMBOLS,
+    Element,
     Input,
     Law,
     Sensor,
@@ -302,10 +303,10 @@ class _Loader:
             w = f"{where}: bond {i + 1} ({text!r})"
             if not isinstance(text, str):
                 raise _fail(w, "expected a string such as \"A -> B\"")
-            name, tail, head = self._parse_bond(text, w)
+            bond_name, tail, head = self._parse_bond(text, w)
             t = self._resolve_end(tail, p, sub_ports, w)
             h = self._resolve_end(head, p, sub_ports, w)
-            self.flat.bonds.append(((p + name) if name else None, t, h, w))
+            self.flat.bonds.append(((p + bond_name) if bond_name else None, t, h, w))
 
         for table, diag in (("sensors", True), ("outputs", False)):
             for name, spec in self._table(data, table, where).items():
@@ -501,14 +502,14 @@ class _Loader:
             raise type(err)(str(err)) from None
 
     def _element(self, name: str, prefix: str, spec: dict[str, Any], w: str,
-                 syms: Mapping[str, sympy.Expr]):  # type: ignore[no-untyped-def]
+                 syms: Mapping[str, sympy.Expr]) -> Element:
         kind_text = spec["type"]
         try:
             kind = ElementKind(kind_text)
         except ValueError:
-            allowed = " ".join(k.value for k in ElementKind
-                               if k not in (ElementKind.DE, ElementKind.DF))
-            raise _fail(w, f"unknown type {kind_text!r} (expected one of {allowed})") from None
+            known = " ".join(k.value for k in ElementKind
+                             if k not in (ElementKind.DE, ElementKind.DF))
+            raise _fail(w, f"unknown type {kind_text!r} (expected one of {known})") from None
         if kind in (ElementKind.DE, ElementKind.DF):
             local = name.rpartition(".")[2]
             raise _fail(w, "detectors go in the [sensors] table: "

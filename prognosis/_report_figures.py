@@ -53,7 +53,7 @@ def _new_figure(width: float, height: float) -> Any:
 def _style() -> Any:
     import matplotlib
 
-    with matplotlib.rc_context(_STYLE):
+    with matplotlib.rc_context(_STYLE):  # type: ignore[arg-type]
         yield
 
 

@@ -274,11 +274,11 @@ def draw_propagation_dag(
         alpha = 0.55 if a.get("kind") in ("direct", "fsm") or span > 1 else 0.8
         z = 1
         if ranked:
-            k = on_path.get((u, w))
-            if k is None:
+            rank = on_path.get((u, w))
+            if rank is None:
                 alpha, c = 0.12, "grey"
             else:
-                c, width, alpha, z = rank_colour[k % len(rank_colour)], 3.2, 0.95, 2
+                c, width, alpha, z = rank_colour[rank % len(rank_colour)], 3.2, 0.95, 2
         arrow = FancyArrowPatch(
             xy[u], xy[w], patchA=labels[u].get_bbox_patch(), patchB=labels[w].get_bbox_patch(),
             arrowstyle="-|>", mutation_scale=9 if z == 1 else 14, linewidth=width,

@@ -185,7 +185,7 @@ def component_prior_cpds(
         p_fault = failure_probability(failure_rates[component], horizon_hours)
         nominal = NOMINAL_STATES["component"]
         values = [1.0 - p_fault if s == nominal else p_fault for s in states]
-        cpds[component] = TableCPD(component, states, values)
+        cpds[component] = TableCPD(component, states, np.asarray(values))
     return cpds
 
 

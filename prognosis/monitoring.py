@@ -281,7 +281,7 @@ def evaluate_record(
         raise DataError(f"persistence {persistence!r}: expected an integer of at least 1")
     arrs = derive_arrs(model, sensors=None if sensors is None else list(sensors),
                        unknown_inputs=list(unknown_inputs))
-    kw = {"time": time, "window": window, "repair": repair}
+    kw: dict[str, Any] = {"time": time, "window": window, "repair": repair}
     res = evaluate_residuals(arrs, data, **kw)
     thr: Any
     if thresholds is not None:

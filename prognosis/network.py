@@ -487,9 +487,10 @@ def load_network(
     recorded = {n: model.nodes[n].get("layer") for n in model.nodes}
     layers: dict[str, str | None]
     if all(v is not None for v in recorded.values()):
-        layers = {n: str(v) for n, v in recorded.items()}
+        known = {n: str(v) for n, v in recorded.items()}
+        layers = dict(known)
         states = {n: tuple(model.get_cpds(n).state_names[n]) for n in model.nodes}
-        check_loaded_layers(model.edges, states, layers, path)
+        check_loaded_layers(model.edges, states, known, path)
     elif infer_layers:
         graph = nx.DiGraph()
         graph.add_nodes_from(model.nodes)
@@ -686,11 +687,11 @@ def _demo_network() -> PrognosisNetwork:
     return build_prognosis_network(
         structure,
         {
-            "stator": TableCPD("stator", ("ok", "faulty"), [0.99, 0.01]),
+            "stator": TableCPD("stator", ("ok", "faulty"), np.array([0.99, 0.01])),
             "R1": TableCPD(
                 "R1",
                 ("0", "1"),
-                [[0.95, 0.1], [0.05, 0.9]],
+                np.array([[0.95, 0.1], [0.05, 0.9]]),
                 parents=("stator",),
                 parent_states=(("ok", "faulty"),),
             ),

@@ -178,9 +178,10 @@ def _learn(args: argparse.Namespace) -> int:
     net = sysm.network
     layers = {"component": len(net.components), "variable": len(net.variables),
               "residual": len(net.residuals)}
-    doc = {"network": str(out), "nodes": len(net.nodes), "layers": layers,
-           "scenarios": sysm.results.n_ok, "horizon_hours": sysm.horizon_hours,
-           "priors": {c: net.cpd(c).column()["faulty"] for c in net.components}}
+    doc: dict[str, Any] = {
+        "network": str(out), "nodes": len(net.nodes), "layers": layers,
+        "scenarios": sysm.results.n_ok, "horizon_hours": sysm.horizon_hours,
+        "priors": {c: net.cpd(c).column()["faulty"] for c in net.components}}
     if args.format == "json":
         emit(doc)
     else:

@@ -122,9 +122,9 @@ def _arr(args: argparse.Namespace) -> int:
         return 0
     if args.format == "latex":
         say("\\begin{align*}")
-        rows = [f"\\mathrm{{{a.name.replace('_', chr(92) + '_')}}}:&\\quad {a.latex()}"
-                for a in arrs]
-        say(" \\\\\n".join(rows))
+        lines = [f"\\mathrm{{{a.name.replace('_', chr(92) + '_')}}}:&\\quad {a.latex()}"
+                 for a in arrs]
+        say(" \\\\\n".join(lines))
         say("\\end{align*}")
         return 0
     rows = [{"name": a.name, "expression": f"{a.text()} = 0", "sensors": a.sensors,

@@ -90,7 +90,7 @@ def fixed_speed():
 
 
 def test_emu_model_structure(emu):
-    """States, sensors and causality of the EMU drive (issue 4; the dq model of
+    """States, sensors and causality of the EMU drive (the dq model of
     Krause, Wasynczuk, Sudhoff, *Analysis of Electric Machinery and Drive Systems*, as a
     bond graph).
 
