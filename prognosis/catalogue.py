@@ -18,6 +18,8 @@ A catalogue is a TOML file (see DESIGN.md, "The fault catalogue")::
     kind = "multiplicative"             # or "additive", "drift"
     severity = [0.05, 0.5]
     failure_rate = 2.0                  # per 1e6 operating hours
+    degradation = { law = "linear", rate = [1e-5, 3e-5], per = "hour",
+                    threshold = 1.0, source = "assumption" }   # optional
 
     [faults.speed_sensor_bias]          # a sensor fault
     sensor = "w_m"
@@ -40,6 +42,17 @@ kind                target     value after onset
 ==================  =========  ===================================================
 
 A sensor fault without ``component`` belongs to the health node ``sensor_<sensor>``.
+
+The optional ``degradation`` inline table of a fault is a degradation law (keys and rate
+distributions in :mod:`prognosis.degradation`).  Its theta, and so its ``threshold``, is
+on the scale of the fault's **severity**, never the parameter's value: the relative change
+for ``multiplicative``, ``gain`` and a parameter ``drift`` (the accumulated change, whose
+rate per second is the drift's severity), parameter or sensor units for ``additive``,
+``bias`` and a sensor ``drift``.  The nominal state is theta = 0; the threshold must lie on
+the side of 0 the severity range points to (:func:`~prognosis.catalogue_values.check_degradation`).
+
+Two optional ``[catalogue]`` keys convert horizons: ``hours_per_day`` (operating hours per
+calendar day, default 24) and ``average_speed_kmh`` (needed to mix hours and km).
 """
 
 from __future__ import annotations
@@ -58,6 +71,14 @@ from prognosis.catalogue_values import (
     FaultMode,
     did_you_mean,
     is_number,
+)
+from prognosis.degradation import (
+    DegradationLaw,
+    FixedRate,
+    LognormalRate,
+    NormalRate,
+    UniformRate,
+    parse_degradation,
 )
 from prognosis.exceptions import CatalogueError
 
@@ -83,8 +104,10 @@ _FAULT_KEYS = (
     "failure_rate",
     "description",
     "source",
+    "degradation",
 )
-_CATALOGUE_KEYS = ("name", "description", "horizon_hours", "notes")
+_CATALOGUE_KEYS = ("name", "description", "horizon_hours", "notes", "hours_per_day",
+                   "average_speed_kmh")
 _NOTE_KEYS = ("text", "source")
 
 
@@ -114,6 +137,9 @@ def _fault_from_table(name: str, table: Any, source: str) -> FaultMode:
     rate = table["failure_rate"]
     sensor = table.get("sensor")
     component = table.get("component", f"sensor_{sensor}" if sensor is not None else None)
+    law = None
+    if "degradation" in table:
+        law = parse_degradation(table["degradation"], f"{source}: faults.{name}.degradation")
     try:
         return FaultMode(
             name=name,
@@ -125,6 +151,7 @@ def _fault_from_table(name: str, table: Any, source: str) -> FaultMode:
             sensor=sensor,
             description=table.get("description", ""),
             source=table.get("source", ""),
+            degradation=law,
         )
     except CatalogueError as err:
         raise CatalogueError(f"{source}: {err}") from err
@@ -208,6 +235,8 @@ def catalogue_from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> F
             )
         notes.append(CatalogueNote(note["text"], note.get("source", "")))
     horizon = meta.get("horizon_hours")
+    per_day = meta.get("hours_per_day")
+    speed = meta.get("average_speed_kmh")
     return FaultCatalogue(
         faults=faults,
         name=meta.get("name", ""),
@@ -215,6 +244,8 @@ def catalogue_from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> F
         horizon_hours=float(horizon) if is_number(horizon) else horizon,  # type: ignore[arg-type]
         notes=tuple(notes),
         source=source,
+        hours_per_day=float(per_day) if is_number(per_day) else per_day,  # type: ignore[arg-type]
+        average_speed_kmh=float(speed) if is_number(speed) else speed,  # type: ignore[arg-type]
     )
 
 
@@ -309,6 +340,8 @@ def catalogue_to_dict(catalogue: FaultCatalogue) -> dict[str, Any]:
             entry["description"] = f.description
         if f.source:
             entry["source"] = f.source
+        if f.degradation is not None:
+            entry["degradation"] = _law_table(f.degradation)
         faults[f.name] = entry
     meta: dict[str, Any] = {}
     if catalogue.name:
@@ -317,6 +350,10 @@ def catalogue_to_dict(catalogue: FaultCatalogue) -> dict[str, Any]:
         meta["description"] = catalogue.description
     if catalogue.horizon_hours is not None:
         meta["horizon_hours"] = catalogue.horizon_hours
+    if catalogue.hours_per_day is not None:
+        meta["hours_per_day"] = catalogue.hours_per_day
+    if catalogue.average_speed_kmh is not None:
+        meta["average_speed_kmh"] = catalogue.average_speed_kmh
     if catalogue.notes:
         meta["notes"] = [
             {"text": n.text, "source": n.source} if n.source else {"text": n.text}
@@ -324,6 +361,28 @@ def catalogue_to_dict(catalogue: FaultCatalogue) -> dict[str, Any]:
         ]
     out: dict[str, Any] = {"catalogue": meta} if meta else {}
     out["faults"] = faults
+    return out
+
+
+def _law_table(law: DegradationLaw) -> dict[str, Any]:
+    """A degradation law as its catalogue table, the inverse of ``parse_degradation``."""
+    r = law.rate
+    rate: Any
+    if isinstance(r, FixedRate):
+        rate = r.value
+    elif isinstance(r, UniformRate):
+        rate = [r.lo, r.hi]
+    elif isinstance(r, NormalRate):
+        rate = {"dist": "normal", "mean": r.mean, "sd": r.sd}
+    else:
+        assert isinstance(r, LognormalRate)
+        rate = {"dist": "lognormal", "median": r.median, "sigma": r.sigma}
+    out: dict[str, Any] = {"law": law.law, "rate": rate, "per": law.per,
+                           "threshold": law.threshold, "source": law.source}
+    if law.direction is not None:
+        out["direction"] = law.direction
+    if law.law == "random-walk":
+        out["diffusion"] = law.diffusion
     return out
 
 

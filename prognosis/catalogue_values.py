@@ -11,6 +11,7 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
+from prognosis.degradation import DegradationLaw
 from prognosis.exceptions import CatalogueError
 
 __all__ = [
@@ -21,6 +22,8 @@ __all__ = [
     "FaultCatalogue",
     "is_number",
     "did_you_mean",
+    "degradation_direction",
+    "check_degradation",
 ]
 
 
@@ -79,11 +82,17 @@ class FaultMode:
         Free text.
     source : str
         Where the rate or the severity range comes from.
+    degradation : DegradationLaw or None
+        How the fault grows with operating time or distance, or None (a constant failure
+        rate only).  The law's theta is the fault's deviation on the scale of
+        ``severity`` (see :func:`check_degradation`): 0 is the nominal state and the
+        threshold is a severity, never a parameter value.
 
     Raises
     ------
     CatalogueError
-        If a field is malformed; the message names the fault and the key.
+        If a field is malformed, or the degradation law does not fit the fault; the
+        message names the fault and the key.
 
     Examples
     --------
@@ -102,6 +111,7 @@ class FaultMode:
     sensor: str | None = None
     description: str = ""
     source: str = ""
+    degradation: DegradationLaw | None = None
 
     def __post_init__(self) -> None:
         where = f"[faults.{self.name}]"
@@ -151,6 +161,13 @@ class FaultMode:
                 raise CatalogueError(
                     f"{where} key {k!r}: expected a string, found {getattr(self, k)!r}"
                 )
+        if self.degradation is not None:
+            if not isinstance(self.degradation, DegradationLaw):
+                raise CatalogueError(
+                    f"{where} key 'degradation': expected a degradation law, found "
+                    f"{self.degradation!r}"
+                )
+            check_degradation(self)
 
     @property
     def target(self) -> str:
@@ -202,11 +219,18 @@ class FaultCatalogue:
         Documented assumptions and their sources.
     source : str
         The file it was read from (used in error messages; not part of equality).
+    hours_per_day : float or None
+        Operating hours per calendar day, for horizons and laws given in days; None
+        means 24 (round-the-clock operation).
+    average_speed_kmh : float or None
+        Average speed over operating hours (stops included), to turn a horizon in km
+        into hours and back; None: no conversion between time and distance.
 
     Raises
     ------
     CatalogueError
-        If fault names repeat or are unsorted, or the horizon is not a positive number.
+        If fault names repeat or are unsorted, or the horizon, the hours per day or the
+        speed is not a positive number.
 
     Examples
     --------
@@ -225,6 +249,8 @@ class FaultCatalogue:
     horizon_hours: float | None = None
     notes: tuple[CatalogueNote, ...] = ()
     source: str = field(default="<catalogue>", compare=False)
+    hours_per_day: float | None = None
+    average_speed_kmh: float | None = None
 
     def __post_init__(self) -> None:
         names = [f.name for f in self.faults]
@@ -237,6 +263,18 @@ class FaultCatalogue:
             raise CatalogueError(
                 f"{self.source}: [catalogue] key 'horizon_hours': expected a positive "
                 f"number of operating hours, found {h!r}"
+            )
+        d = self.hours_per_day
+        if d is not None and (not is_number(d) or not math.isfinite(d) or not 0 < d <= 24):
+            raise CatalogueError(
+                f"{self.source}: [catalogue] key 'hours_per_day': expected operating hours "
+                f"per day in (0, 24], found {d!r}"
+            )
+        v = self.average_speed_kmh
+        if v is not None and (not is_number(v) or not math.isfinite(v) or v <= 0):
+            raise CatalogueError(
+                f"{self.source}: [catalogue] key 'average_speed_kmh': expected a positive "
+                f"speed in km/h, found {v!r}"
             )
 
     @property
@@ -384,6 +422,129 @@ class FaultCatalogue:
         {'bearing': 0.0}
         """
         return {c: self.prior(c, horizon_hours) for c in self.components}
+
+
+def degradation_direction(fault: FaultMode) -> str | None:
+    """The side a fault's deviation grows towards, from its law or its severity range.
+
+    Parameters
+    ----------
+    fault : FaultMode
+        The fault.
+
+    Returns
+    -------
+    {"rising", "falling"} or None
+        The law's ``direction`` when set; else ``"rising"`` for a severity range at or
+        above 0, ``"falling"`` for one at or below 0; else the side of the law's
+        threshold; None without a law and with a range across 0.
+
+    Examples
+    --------
+    >>> f = FaultMode("wheel_wear", "wheel", "multiplicative", (-0.03, -0.005), 8.0,
+    ...               parameter="wheel.r")
+    >>> degradation_direction(f)
+    'falling'
+
+    References
+    ----------
+    .. [1] Jha, Dauphin-Tanguy, Ould-Bouamama, "Particle filter based hybrid prognostics
+       for health monitoring of uncertain systems in bond graph framework", MSSP 75 (2016),
+       doi:10.1016/j.ymssp.2016.01.010.
+    """
+    law = fault.degradation
+    if law is not None and law.direction is not None:
+        return law.direction
+    lo, hi = fault.severity
+    if lo >= 0:
+        return "rising"
+    if hi <= 0:
+        return "falling"
+    if law is not None and law.threshold != 0:
+        return "rising" if law.threshold > 0 else "falling"
+    return None
+
+
+def check_degradation(fault: FaultMode) -> None:
+    """Check a fault's degradation law against the fault's kind and severity range.
+
+    The law's theta is the fault's deviation on the severity scale: the relative change
+    ``value / nominal - 1`` for the ``multiplicative`` and ``gain`` kinds and for a
+    parameter ``drift`` (whose severity is that change per second), the change in the
+    parameter's or sensor's units for ``additive`` and ``bias``, the sensor's offset in
+    its units for a sensor ``drift``.  The nominal state is theta = 0, so the threshold
+    must lie on the side of 0 the fault grows towards (:func:`degradation_direction`),
+    above -1 for a relative change, and the law's mean rate must point towards it; the
+    exponential law, ``theta_0 exp(b t)``, never leaves theta = 0 and is refused.
+
+    Parameters
+    ----------
+    fault : FaultMode
+        A fault with a degradation law.
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    CatalogueError
+        One line naming the fault and the key ``degradation.<key>``.
+
+    Examples
+    --------
+    >>> from prognosis.degradation import parse_degradation
+    >>> law = parse_degradation({"law": "linear", "rate": [1e-7, 2e-7], "per": "km",
+    ...                          "threshold": 0.05, "source": "assumption"}, "d")
+    >>> FaultMode("wheel_wear", "wheel", "multiplicative", (-0.03, -0.005), 8.0,
+    ...           parameter="wheel.r", degradation=law)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    prognosis.exceptions.CatalogueError: [faults.wheel_wear] key 'degradation.threshold': ...
+
+    References
+    ----------
+    .. [1] Jha, Dauphin-Tanguy, Ould-Bouamama, "Particle filter based hybrid prognostics
+       for health monitoring of uncertain systems in bond graph framework", MSSP 75 (2016),
+       doi:10.1016/j.ymssp.2016.01.010.
+    """
+    law = fault.degradation
+    if law is None:
+        return
+    where = f"[faults.{fault.name}] key 'degradation"
+    if law.law == "exponential":
+        raise CatalogueError(
+            f"{where}.law': the exponential law theta_0 exp(b t) never leaves the nominal "
+            f"deviation 0 of the severity scale; expected linear or random-walk"
+        )
+    direction = degradation_direction(fault)
+    x = law.threshold
+    if x == 0 or direction is None:
+        raise CatalogueError(
+            f"{where}.threshold': expected a non-zero deviation on the severity scale "
+            f"(0 is the nominal state), found {x:g}"
+        )
+    if (direction == "rising") != (x > 0):
+        side = "above" if direction == "rising" else "below"
+        raise CatalogueError(
+            f"{where}.threshold': the fault grows {direction} (severity "
+            f"{_show(fault.severity)}), so its threshold must lie {side} the nominal "
+            f"deviation 0, found {x:g}"
+        )
+    relative = fault.kind in ("multiplicative", "gain") or (
+        fault.kind == "drift" and not fault.is_sensor_fault)
+    if relative and x <= -1.0:
+        raise CatalogueError(
+            f"{where}.threshold': a relative change must be above -1 (the value is scaled "
+            f"by 1 + theta), found {x:g}"
+        )
+    mean = law.rate.moments()[0]
+    if (mean > 0) != (direction == "rising") or mean == 0:
+        raise CatalogueError(
+            f"{where}.rate': the mean rate {mean:g} per {law.per} does not move the "
+            f"deviation towards the threshold {x:g} ({direction}); expected a mean rate "
+            f"{'> 0' if direction == 'rising' else '< 0'}"
+        )
 
 
 def _show(value: object) -> str:

@@ -317,3 +317,135 @@ def test_every_shipped_catalogue_validates_against_its_model():
         validate_catalogue(cat, bg.parameters, sensors)
         assert cat.horizon_hours and cat.notes
         assert all(f.source for f in cat.faults), path.name
+
+
+# ---------------------------------------------------------------------------------------
+# Degradation laws in the catalogue
+# ---------------------------------------------------------------------------------------
+
+WEAR = """
+[catalogue]
+horizon_hours = 8760
+hours_per_day = 18
+average_speed_kmh = 45
+
+[faults.wheel_wear]
+component = "wheel"
+parameter = "wheel.r"
+kind = "multiplicative"
+severity = [-0.03, -0.005]
+failure_rate = 8.0
+degradation = {{ {law} }}
+"""
+
+GOOD_LAW = ('law = "linear", rate = {dist = "normal", mean = -2.5e-7, sd = 5e-8}, '
+            'per = "km", threshold = -0.06, source = "assumption"')
+
+
+def _wear(tmp_path, law):
+    path = tmp_path / "wear.toml"
+    path.write_text(WEAR.format(law=law))
+    return path
+
+
+def test_degradation_law_is_parsed_stored_and_round_tripped(tmp_path):
+    from prognosis.degradation import NormalRate
+
+    cat = load_catalogue(_wear(tmp_path, GOOD_LAW))
+    law = cat.fault("wheel_wear").degradation
+    assert law is not None and law.law == "linear" and law.per == "km"
+    assert law.rate == NormalRate(-2.5e-7, 5e-8) and law.threshold == -0.06
+    assert (cat.hours_per_day, cat.average_speed_kmh) == (18.0, 45.0)
+    data = catalogue_to_dict(cat)
+    assert data["faults"]["wheel_wear"]["degradation"]["rate"] == {
+        "dist": "normal", "mean": -2.5e-7, "sd": 5e-8}
+    assert catalogue_from_dict(data) == cat
+    for rate in ("-1e-7", "[-3e-7, -1e-7]", '{dist = "lognormal", median = -2e-7, sigma = 0.3}'):
+        walk = (f'law = "random-walk", rate = {rate}, per = "km", threshold = -0.06, '
+                f'source = "assumption", diffusion = 1e-5, direction = "falling"')
+        c = load_catalogue(_wear(tmp_path, walk))
+        assert catalogue_from_dict(catalogue_to_dict(c)) == c
+    # a catalogue without laws or conversion keys writes none of them
+    (tmp_path / "plain.toml").write_text(GOOD)
+    plain = catalogue_to_dict(load_catalogue(tmp_path / "plain.toml"))
+    assert not any("degradation" in f for f in plain["faults"].values())
+    assert not {"hours_per_day", "average_speed_kmh"} & set(plain["catalogue"])
+
+
+BAD_LAWS = [
+    ('law = "cubic", rate = 1.0, per = "km", threshold = -0.06, source = "assumption"',
+     r"faults\.wheel_wear\.degradation\.law: expected one of linear, exponential, "
+     r"random-walk, found 'cubic'"),
+    (GOOD_LAW + ', colour = "red"',
+     r"faults\.wheel_wear\.degradation: unknown key 'colour'"),
+    ('law = "linear", rate = -1e-7, per = "week", threshold = -0.06, source = "assumption"',
+     r"faults\.wheel_wear\.degradation\.per: expected one of hour, day, km, found 'week'"),
+    ('law = "linear", rate = -1e-7, per = "km", threshold = -0.06',
+     r"faults\.wheel_wear\.degradation\.source: missing"),
+    ('law = "linear", rate = [-1e-7, -3e-7], per = "km", threshold = -0.06, source = "x"',
+     r"faults\.wheel_wear\.degradation\.rate: expected lo <= hi"),
+    ('law = "linear", rate = -1e-7, per = "km", threshold = "low", source = "x"',
+     r"faults\.wheel_wear\.degradation\.threshold: expected a finite number, found 'low'"),
+    ('law = "linear", rate = -1e-7, per = "km", threshold = 0.06, source = "assumption"',
+     r"\[faults\.wheel_wear\] key 'degradation\.threshold': the fault grows falling "
+     r"\(severity \[-0\.03, -0\.005\]\), so its threshold must lie below the nominal "
+     r"deviation 0, found 0\.06"),
+    ('law = "linear", rate = -1e-7, per = "km", threshold = -1.5, source = "assumption"',
+     r"key 'degradation\.threshold': a relative change must be above -1"),
+    ('law = "linear", rate = 1e-7, per = "km", threshold = -0.06, source = "assumption"',
+     r"key 'degradation\.rate': the mean rate 1e-07 per km does not move the deviation "
+     r"towards the threshold -0\.06 \(falling\)"),
+    ('law = "exponential", rate = 1e-7, per = "km", threshold = -0.06, source = "x"',
+     r"key 'degradation\.law': the exponential law .* never leaves the nominal"),
+    ('law = "linear", rate = -1e-7, per = "km", threshold = -0.06, source = "x", '
+     'direction = "rising"',
+     r"key 'degradation\.threshold': the fault grows rising"),
+    ('law = "random-walk", rate = -1e-7, per = "km", threshold = -0.06, source = "x"',
+     r"faults\.wheel_wear\.degradation\.diffusion: missing"),
+]
+
+
+@pytest.mark.parametrize(("law", "match"), BAD_LAWS)
+def test_bad_degradation_laws_give_one_line_errors(tmp_path, law, match):
+    path = _wear(tmp_path, law)
+    with pytest.raises(CatalogueError, match=re.escape(str(path)) + ".*" + match) as info:
+        load_catalogue(path)
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize(("law", "match"), [BAD_LAWS[1], BAD_LAWS[6]])
+def test_bad_degradation_law_through_prognosis_campaign(tmp_path, capsys, law, match):
+    from prognosis.cli import main
+
+    path = tmp_path / "dc_faults.toml"
+    path.write_text(textwrap.dedent("""
+        [faults.armature_resistance]
+        component = "armature"
+        parameter = "Ra"
+        kind = "multiplicative"
+        severity = [-0.03, -0.005]
+        failure_rate = 20.0
+        degradation = { %s }
+    """) % law.replace("wheel_wear", "armature_resistance"))
+    code = main(["campaign", "dc_motor", "--faults", str(path), "--out",
+                 str(tmp_path / "c"), "--scenarios", "4", "--no-progress"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1
+    assert re.search(re.escape(str(path)) + ".*" + match.replace("wheel_wear",
+                                                                 "armature_resistance"), err)
+    assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize(("key", "value", "match"), [
+    ("hours_per_day", "30", r"key 'hours_per_day': expected operating hours per day in "
+                            r"\(0, 24\], found 30"),
+    ("average_speed_kmh", "-5", r"key 'average_speed_kmh': expected a positive speed"),
+    ("average_speed_kmh", "'fast'", r"key 'average_speed_kmh': expected a positive speed"),
+])
+def test_bad_conversion_keys(tmp_path, key, value, match):
+    path = tmp_path / "conv.toml"
+    path.write_text(f"[catalogue]\n{key} = {value}\n" + WEAR.split("\n", 5)[5]
+                    .format(law=GOOD_LAW))
+    with pytest.raises(CatalogueError, match=re.escape(str(path)) + ".*" + match):
+        load_catalogue(path)
