@@ -449,3 +449,23 @@ def test_bad_conversion_keys(tmp_path, key, value, match):
                     .format(law=GOOD_LAW))
     with pytest.raises(CatalogueError, match=re.escape(str(path)) + ".*" + match):
         load_catalogue(path)
+
+
+def test_shipped_degradation_laws():
+    """The EMU catalogue ships laws for wheel wear, the stator winding and the bearing;
+    the DC motor's for its armature and bearing; each with a source, on the severity
+    scale (the wheel's limit: 800 mm of an 860 mm new wheel)."""
+    from bg_core.io import DATA_DIR
+
+    emu = load_catalogue(DATA_DIR / "faults" / "emu_traction.toml")
+    laws = {f.name: f.degradation for f in emu.faults if f.degradation is not None}
+    assert set(laws) == {"wheel_wear", "stator_winding", "bearing_lubrication"}
+    wheel = laws["wheel_wear"]
+    assert wheel.per == "km" and wheel.threshold == pytest.approx(800 / 860 - 1, abs=2e-3)
+    assert laws["bearing_lubrication"].threshold == emu.fault("bearing_lubrication").severity[1]
+    dc = load_catalogue(DATA_DIR / "faults" / "dc_motor.toml")
+    assert {f.name for f in dc.faults if f.degradation} == {"armature_resistance",
+                                                            "bearing_friction"}
+    for cat in (emu, dc):
+        assert all(f.degradation.source for f in cat.faults if f.degradation)
+        assert catalogue_from_dict(catalogue_to_dict(cat)) == cat
