@@ -37,6 +37,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # learning builds networks (network.build_prognosis_network, fit_tabular_cpds), so
     # it sits above the adapter; noisy_or needs the structure only.
     ("learning", ("noisy_or", "learning")),
+    # root priors for a horizon: laws, health histories and rates into a new network
+    ("horizon priors", ("horizon_priors",)),
     ("inference", ("evidence", "engines", "mpe", "paths", "batch", "inference")),
     ("accuracy", ("accuracy_report", "accuracy_plots", "accuracy")),
     ("monitoring", ("monitoring",)),

@@ -44,6 +44,18 @@ def register(sub: Any) -> None:
                         "computed once)")
     p.add_argument("--out", metavar="FILE.csv|parquet", default=None,
                    help="with --log: write the posterior table here instead of stdout")
+    p.add_argument("--horizon", metavar="T", default=None,
+                   help="replace the components' root priors by P(faulty within T), T as "
+                        "30d (days of the catalogue's hours_per_day, default 24 operating "
+                        "hours), 720h or 5000km, from the degradation laws, the health "
+                        "histories and the failure rates of the fault catalogue")
+    p.add_argument("--health", action="append", default=[], metavar="FAULT=FILE.csv",
+                   help="with --horizon: health estimates of a fault's deviation (severity "
+                        "scale), columns t (in the unit of its law), value, optionally "
+                        "sigma; the horizon counts from the last t (repeatable)")
+    p.add_argument("--faults", metavar="CATALOGUE.toml", default=None,
+                   help="with --horizon: the fault catalogue (default: the shipped one of "
+                        "the model the network is named after, <model>_prognosis)")
     add_format(p)
     p.set_defaults(func=_query)
 
@@ -220,6 +232,7 @@ def _query(args: argparse.Namespace) -> int:
     from prognosis.inference import diagnose, diagnose_batch
 
     net = _load(args.network)
+    net, horizon = _horizon_network(args, net)
     evidence = parse_evidence(args.evidence)
     soft = parse_soft_evidence(args.soft)
     targets = args.target or None
@@ -244,7 +257,7 @@ def _query(args: argparse.Namespace) -> int:
     diag = diagnose(net, evidence, engine=args.engine, soft_evidence=soft or None,
                     targets=targets, explanation=args.explanation)
     if args.format == "json":
-        emit(diag.to_dict())
+        emit(diag.to_dict() if horizon is None else {**diag.to_dict(), "horizon": horizon})
         return 0
     rows = [{"node": n, "state": s, "probability": float(p),
              "map": diag.map.get(n, "")}
@@ -252,6 +265,57 @@ def _query(args: argparse.Namespace) -> int:
                                diag.posterior["probability"], strict=True)]
     emit_table(rows, ["node", "state", "probability", "map"], args.format)
     return 0
+
+
+def _horizon_network(args: argparse.Namespace, net: Any) -> tuple[Any, dict[str, Any] | None]:
+    """The network with root priors for ``--horizon``, and the JSON record of them."""
+    if args.horizon is None:
+        for option, value in (("--health", args.health), ("--faults", args.faults)):
+            if value:
+                raise DataError(f"{option}: only with --horizon (the priors for a horizon)")
+        return net, None
+    from bg_core.io import DATA_DIR
+    from prognosis.catalogue import load_catalogue
+    from prognosis.cli._rul import read_estimates
+    from prognosis.horizon_priors import (
+        HealthHistory,
+        apply_priors,
+        horizon_priors,
+        parse_horizon,
+    )
+
+    horizon = parse_horizon(args.horizon)
+    if args.faults is not None:
+        path = Path(args.faults)
+        if not path.is_file():
+            raise DataError(f"--faults {args.faults}: no such file; expected a fault "
+                            "catalogue (.toml)")
+    else:
+        model = net.name[: -len("_prognosis")] if net.name.endswith("_prognosis") else ""
+        path = DATA_DIR / "faults" / f"{model}.toml"
+        if not model or not path.is_file():
+            raise DataError(f"--horizon: {args.network} (network {net.name!r}) names no "
+                            "shipped model's fault catalogue; give one with --faults")
+    catalogue = load_catalogue(path)
+    health: dict[str, HealthHistory] = {}
+    for item in args.health:
+        fault, sep, file = item.partition("=")
+        fault, file = fault.strip(), file.strip()
+        if not sep or not fault or not file:
+            raise DataError(f"--health {item!r}: expected FAULT=FILE.csv, e.g. "
+                            "wheel_wear=wheel.csv")
+        if fault in health:
+            raise DataError(f"--health {item!r}: fault {fault!r} is given twice")
+        t, value, sigma = read_estimates(file)
+        health[fault] = HealthHistory(fault, t, value, sigma, source=file)
+    priors = horizon_priors(net, catalogue, horizon, health)
+    record = {"horizon": str(horizon), "value": horizon.value, "unit": horizon.unit,
+              "catalogue": str(path), "priors": {}}
+    for c, prior in priors.items():
+        nominal = net.nominal_state(c) or net.states[c][0]
+        record["priors"][c] = {**prior.to_dict(),
+                               "network_p_faulty": float(1.0 - net.cpd(c).column()[nominal])}
+    return apply_priors(net, priors), record
 
 
 def _paths(args: argparse.Namespace) -> int:
