@@ -500,7 +500,9 @@ def apply_priors(net: PrognosisNetwork,
     Returns
     -------
     PrognosisNetwork
-        The same structure and other CPDs, same name, the new root priors.
+        The same structure and other CPDs, same name, the new root priors; ``net``
+        itself when every given prior equals the network's own (nothing to replace, so
+        queries give exactly today's answers).
 
     Raises
     ------
@@ -520,6 +522,7 @@ def apply_priors(net: PrognosisNetwork,
        (2024).
     """
     cpds = {n: net.cpd(n) for n in net.nodes}
+    changed = False
     for node, prior in priors.items():
         p = prior.p_faulty if isinstance(prior, ComponentPrior) else float(prior)
         if node not in net.states or net.parents[node]:
@@ -532,5 +535,9 @@ def apply_priors(net: PrognosisNetwork,
         if not 0.0 <= p <= 1.0:
             raise HorizonError(f"prior for {node!r}: expected a probability in [0, 1], "
                                f"found {p!r}")
-        cpds[node] = TableCPD(node, states, [1.0 - p if s == nominal else p for s in states])
+        new = TableCPD(node, states, [1.0 - p if s == nominal else p for s in states])
+        changed = changed or not np.array_equal(new.values, cpds[node].values)
+        cpds[node] = new
+    if not changed:
+        return net
     return build_prognosis_network(net.to_digraph(), cpds, name=net.name)

@@ -313,8 +313,8 @@ def _horizon_network(args: argparse.Namespace, net: Any) -> tuple[Any, dict[str,
               "catalogue": str(path), "priors": {}}
     for c, prior in priors.items():
         nominal = net.nominal_state(c) or net.states[c][0]
-        record["priors"][c] = {**prior.to_dict(),
-                               "network_p_faulty": float(1.0 - net.cpd(c).column()[nominal])}
+        was = sum(p for s, p in net.cpd(c).column().items() if s != nominal)
+        record["priors"][c] = {**prior.to_dict(), "network_p_faulty": float(was)}
     return apply_priors(net, priors), record
 
 
