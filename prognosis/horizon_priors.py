@@ -535,7 +535,8 @@ def apply_priors(net: PrognosisNetwork,
         if not 0.0 <= p <= 1.0:
             raise HorizonError(f"prior for {node!r}: expected a probability in [0, 1], "
                                f"found {p!r}")
-        new = TableCPD(node, states, [1.0 - p if s == nominal else p for s in states])
+        new = TableCPD(node, states,
+                       np.array([1.0 - p if s == nominal else p for s in states]))
         changed = changed or not np.array_equal(new.values, cpds[node].values)
         cpds[node] = new
     if not changed:

@@ -309,12 +309,13 @@ def _horizon_network(args: argparse.Namespace, net: Any) -> tuple[Any, dict[str,
         t, value, sigma = read_estimates(file)
         health[fault] = HealthHistory(fault, t, value, sigma, source=file)
     priors = horizon_priors(net, catalogue, horizon, health)
+    used: dict[str, Any] = {}
     record = {"horizon": str(horizon), "value": horizon.value, "unit": horizon.unit,
-              "catalogue": str(path), "priors": {}}
+              "catalogue": str(path), "priors": used}
     for c, prior in priors.items():
         nominal = net.nominal_state(c) or net.states[c][0]
         was = sum(p for s, p in net.cpd(c).column().items() if s != nominal)
-        record["priors"][c] = {**prior.to_dict(), "network_p_faulty": float(was)}
+        used[c] = {**prior.to_dict(), "network_p_faulty": float(was)}
     return apply_priors(net, priors), record
 
 

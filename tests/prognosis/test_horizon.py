@@ -21,9 +21,9 @@ from prognosis.catalogue import catalogue_from_dict, catalogue_to_dict, load_cat
 from prognosis.cli import main
 from prognosis.diagnosis_system import failure_rates
 from prognosis.horizon_priors import (
+    HealthHistory,
     Horizon,
     HorizonError,
-    HealthHistory,
     apply_priors,
     fault_rul,
     horizon_in,
