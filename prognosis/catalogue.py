@@ -3,7 +3,7 @@
 Which faults a campaign injects, how hard, and how often they happen; the values
 themselves are in :mod:`prognosis.catalogue_values`, re-exported here.
 
-A catalogue is a TOML file (see DESIGN.md, "The fault catalogue")::
+A catalogue is a TOML file (the product's fault-catalogue format)::
 
     [catalogue]                         # optional metadata
     name = "emu_traction"

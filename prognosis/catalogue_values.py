@@ -373,8 +373,10 @@ class FaultCatalogue:
 
         References
         ----------
-        REFERENCES.md C.1 (4) and E.2; Birolini, *Reliability Engineering*, ch. 2
-        (series structure of exponentially distributed failure modes).
+        Priors P(faulty within T) = 1 - exp(-lambda T), with relative rates after the
+        EPRI (1983) and IEEE Motor Reliability Working Group (1985) motor surveys
+        (bearings > stator > rotor); Birolini, *Reliability Engineering*, ch. 2 (series
+        structure of exponentially distributed failure modes).
 
         Examples
         --------

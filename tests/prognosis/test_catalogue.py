@@ -38,7 +38,7 @@ parameter = "motor.Rs"
 kind = "multiplicative"
 severity = [0.05, 0.5]
 failure_rate = 2.0
-source = "REFERENCES.md E.2"
+source = "EPRI 1983; IEEE MRWG 1985 (relative motor failure rates)"
 
 [faults.bearing_friction]
 component = "bearing"
@@ -97,7 +97,7 @@ def test_load_catalogue_reads_faults_sorted_with_metadata(good_file):
         (0.05, 0.5),
         2.0,
         parameter="motor.Rs",
-        source="REFERENCES.md E.2",
+        source="EPRI 1983; IEEE MRWG 1985 (relative motor failure rates)",
     )
     assert isinstance(cat.fault("bearing_friction").failure_rate, float)
     bias = cat.fault("speed_bias")
@@ -121,7 +121,8 @@ def test_catalogue_round_trips_through_plain_data(good_file):
 
 
 def test_priors_are_one_minus_exp_of_summed_rates(good_file):
-    """REFERENCES.md C.1 (4): P(faulty within T) = 1 - exp(-lambda_c T), rates per 1e6 h."""
+    """Priors from failure rates: P(faulty within T) = 1 - exp(-lambda_c T), rates per 1e6 h
+    (constant failure rate; Birolini, *Reliability Engineering*, ch. 2)."""
     cat = load_catalogue(good_file)
     t = 20_000.0
     bearing = 1.0 - math.exp(-(4.0 + 0.5) * 1e-6 * t)
