@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -33,6 +34,7 @@ import networkx as nx
 import numpy as np
 import pandas as pd
 
+from bg_core.fileio import temporary_path
 from prognosis import network_files
 from prognosis.exceptions import InferenceError, NetworkSpecificationError
 from prognosis.network_files import (
@@ -388,9 +390,13 @@ def save_network(
         if net.layers[node] is not None:
             attrs["layer"] = net.layers[node]
     writer = BIFWriter(model) if fmt == "bif" else XMLBIFWriter(model)
+    # written under a temporary name and renamed, so a failed write never leaves half a file
+    tmp = temporary_path(path)
     try:
-        writer.write(str(path))
+        writer.write(str(tmp))
+        os.replace(tmp, path)
     except OSError as err:
+        tmp.unlink(missing_ok=True)
         raise NetworkSpecificationError(
             f"network file '{path}': cannot write ({one_line(err)})"
         ) from err

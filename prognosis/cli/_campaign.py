@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from bg_core.exceptions import DataError
-from prognosis.cli._common import add_format, emit, emit_table, say
+from prognosis.cli._common import add_format, check_out_path, emit, emit_table, say
 
 __all__ = ["register"]
 
@@ -160,9 +160,8 @@ def _learn(args: argparse.Namespace) -> int:
     from prognosis.network import save_network
     from prognosis.pipeline import system_from_campaign
 
-    out = Path(args.out)
-    if out.suffix.lower() not in (".bif", ".xmlbif", ".xml"):
-        raise DataError(f"--out {args.out}: expected a file ending in .bif or .xmlbif")
+    # the destination is checked before the learning starts (folder, writable, no directory)
+    out = check_out_path(args.out, (".bif", ".xmlbif", ".xml"))
     if args.ess <= 0:
         raise DataError(f"--ess {args.ess}: expected a positive number")
     if not Path(args.campaign).is_dir():
@@ -170,10 +169,6 @@ def _learn(args: argparse.Namespace) -> int:
     sysm = system_from_campaign(args.campaign, horizon_hours=args.horizon,
                                 residual_model=args.residual_model,
                                 equivalent_sample_size=args.ess)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise DataError(f"--out {args.out}: cannot create its folder ({err.strerror})") from None
     save_network(sysm.network, out)
     net = sysm.network
     layers = {"component": len(net.components), "variable": len(net.variables),
