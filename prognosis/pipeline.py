@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from prognosis import DEFAULT_MODEL
 from prognosis.campaign import CampaignResult
 from prognosis.campaign_spec import CampaignSpec
 from prognosis.catalogue import FaultCatalogue, catalogue_from_dict, catalogue_to_dict
@@ -49,9 +50,6 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-#: The shipped model ``prognosis run`` works on when none is given (the embedded EMU
-#: traction drive).
-DEFAULT_MODEL: str = "emu_traction"
 
 
 def held_out_catalogue(catalogue: FaultCatalogue, levels: int) -> FaultCatalogue:

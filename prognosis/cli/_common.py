@@ -17,6 +17,7 @@ from typing import Any
 from bg_core import fileio
 from bg_core.exceptions import BondGraphError, DataError, ModelFileError, OutputError
 from bg_core.fileio import temporary_path
+from prognosis import DEFAULT_MODEL
 
 __all__ = ["add_format", "emit", "emit_table", "load_model_arg", "default_model",
            "check_out_path", "check_output_path", "write_output", "say"]
@@ -33,9 +34,6 @@ def say(text: str = "") -> None:
     print(text)
 
 
-#: The shipped model taken when none is named (the EMU traction drive).
-DEFAULT_MODEL = "emu_traction"
-__all__.append("DEFAULT_MODEL")
 
 
 def default_model() -> str:
