@@ -19,7 +19,7 @@ from prognosis.evidence import Engine, check_engine, check_targets
 from prognosis.exceptions import InferenceError, NetworkSpecificationError
 from prognosis.network_model import PrognosisNetwork
 
-__all__ = ["diagnose_batch"]
+__all__ = ["diagnose_batch", "cell_text", "posterior_columns"]
 
 logger = logging.getLogger("prognosis.inference")
 
@@ -111,7 +111,7 @@ def diagnose_batch(
         key = tuple(cells[c][position] for c in observed)
         patterns.setdefault(key, []).append(position)
 
-    columns = _batch_columns(net, chosen)
+    columns = posterior_columns(net, chosen)
     out = np.empty((len(log), len(columns)), dtype=float)
     for key, positions in patterns.items():
         hard = {c: s for c, s in zip(observed, key, strict=True) if s is not None}
@@ -151,19 +151,49 @@ def _plain(value: Any) -> Any:
     return value.item() if isinstance(value, np.generic) else value
 
 
+def cell_text(value: Any) -> str | None:
+    """The state name an alarm-log cell stands for (``None`` for an empty cell).
+
+    A float holding an integer is read as that integer (a CSV column with empty cells is
+    read as float), a boolean by its Python name, anything else as its text.
+
+    Parameters
+    ----------
+    value : object
+        A cell: a Python or numpy scalar, ``None`` or NaN.
+
+    Returns
+    -------
+    str or None
+        The text to look up among the node's states, or ``None`` (node unobserved).
+
+    Examples
+    --------
+    >>> cell_text(1.0), cell_text(0), cell_text(float("nan")), cell_text("high")
+    ('1', '0', None, 'high')
+
+    References
+    ----------
+    .. [1] Koller, D. and Friedman, N., *Probabilistic Graphical Models*, MIT Press, 2009,
+       section 3.2 (evidence as an assignment to observed variables).
+    """
+    if value is None or (isinstance(value, float | np.floating) and math.isnan(value)):
+        return None
+    if isinstance(value, float | np.floating) and float(value).is_integer():
+        return str(int(value))
+    if isinstance(value, bool | np.bool_):
+        return repr(bool(value))
+    return str(_plain(value))
+
+
 def _log_cells(net: PrognosisNetwork, log: pd.DataFrame, column: str) -> list[str | None]:
     states = net.states[column]
     cells: list[str | None] = []
     for label, value in zip(log.index, log[column].tolist(), strict=True):
-        if value is None or (isinstance(value, float) and math.isnan(value)):
+        text = cell_text(value)
+        if text is None:
             cells.append(None)
             continue
-        if isinstance(value, (float, np.floating)) and float(value).is_integer():
-            text = str(int(value))  # a CSV column with empty cells is read as float
-        elif isinstance(value, bool | np.bool_):
-            text = repr(value)
-        else:
-            text = str(value)
         if text not in states:
             raise NetworkSpecificationError(
                 f"alarm log row {_plain(label)!r}, column '{column}': unknown state "
@@ -174,7 +204,36 @@ def _log_cells(net: PrognosisNetwork, log: pd.DataFrame, column: str) -> list[st
     return cells
 
 
-def _batch_columns(net: PrognosisNetwork, targets: Sequence[str]) -> list[tuple[str, str, str]]:
+def posterior_columns(
+    net: PrognosisNetwork, targets: Sequence[str]
+) -> list[tuple[str, str, str]]:
+    """The posterior columns :func:`diagnose_batch` reports for ``targets``.
+
+    Parameters
+    ----------
+    net : PrognosisNetwork
+        The network.
+    targets : sequence of str
+        Target nodes, in report order.
+
+    Returns
+    -------
+    list of tuple
+        ``(column name, node, state)`` for each target and each of its states other than
+        the nominal one: the column is the node's name when it has one such state,
+        ``"<node>=<state>"`` otherwise.
+
+    Examples
+    --------
+    >>> from prognosis.network import _demo_network
+    >>> posterior_columns(_demo_network(), ["stator"])
+    [('stator', 'stator', 'faulty')]
+
+    References
+    ----------
+    .. [1] Koller, D. and Friedman, N., *Probabilistic Graphical Models*, MIT Press, 2009,
+       section 2.1 (marginal distributions).
+    """
     columns: list[tuple[str, str, str]] = []
     for node in targets:
         nominal = net.nominal_state(node)
