@@ -155,12 +155,13 @@ def cell_text(value: Any) -> str | None:
     """The state name an alarm-log cell stands for (``None`` for an empty cell).
 
     A float holding an integer is read as that integer (a CSV column with empty cells is
-    read as float), a boolean by its Python name, anything else as its text.
+    read as float), a boolean by its Python name, anything else as its text; ``None``,
+    NaN and ``pandas.NA`` (a nullable integer column read from Parquet) are empty.
 
     Parameters
     ----------
     value : object
-        A cell: a Python or numpy scalar, ``None`` or NaN.
+        A cell: a Python or numpy scalar, ``None``, NaN or ``pandas.NA``.
 
     Returns
     -------
@@ -177,7 +178,9 @@ def cell_text(value: Any) -> str | None:
     .. [1] Koller, D. and Friedman, N., *Probabilistic Graphical Models*, MIT Press, 2009,
        section 3.2 (evidence as an assignment to observed variables).
     """
-    if value is None or (isinstance(value, float | np.floating) and math.isnan(value)):
+    if value is None or value is pd.NA or (
+        isinstance(value, float | np.floating) and math.isnan(value)
+    ):
         return None
     if isinstance(value, float | np.floating) and float(value).is_integer():
         return str(int(value))

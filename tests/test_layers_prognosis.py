@@ -38,6 +38,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # it sits above the adapter; noisy_or needs the structure only.
     ("learning", ("noisy_or", "learning")),
     ("inference", ("evidence", "engines", "mpe", "paths", "batch", "inference")),
+    # fleet logs streamed through the batch posteriors, and the maintenance list
+    ("fleet", ("fleet",)),
     ("accuracy", ("accuracy_report", "accuracy_plots", "accuracy")),
     ("monitoring", ("monitoring",)),
     ("report figures and rendering", ("_report_figures", "report_render")),

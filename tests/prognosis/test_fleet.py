@@ -1,0 +1,162 @@
+"""Fleet alarm logs streamed in chunks: the same answers as the in-memory batch, bad logs
+named by file, row and column, and the maintenance list ranked from the posteriors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from prognosis import engines
+from prognosis.batch import diagnose_batch
+from prognosis.exceptions import NetworkSpecificationError
+from prognosis.fleet import alarm_log_layout, diagnose_log_file, iter_log_chunks
+
+
+@pytest.fixture(scope="module")
+def net(builders):
+    return builders.diagnosis_shaped(6, 8, 2, seed=3)
+
+
+def fleet_log(net, n: int, seed: int = 0) -> pd.DataFrame:
+    """Sparse alarms: most rows all-zero, a few signatures, empty cells, late patterns."""
+    rng = np.random.default_rng(seed)
+    residuals = list(net.residuals)
+    alarms = np.zeros((n, len(residuals)), dtype=float)
+    hits = rng.random(n) < 0.1
+    signatures = rng.random((5, len(residuals))) < 0.3
+    alarms[hits] = signatures[rng.integers(5, size=int(hits.sum()))]
+    alarms[rng.random((n, len(residuals))) < 0.01] = np.nan
+    alarms[n - 3] = 1.0  # a pattern first seen in the last chunk
+    alarms[n - 2, :2] = [1.0, np.nan]
+    log = pd.DataFrame(alarms, columns=residuals)
+    log.insert(0, "train", [f"T{i % 7}" for i in range(n)])
+    log.insert(1, "drive_id", (np.arange(n) % 4).astype(np.int32))
+    log.insert(2, "timestamp", pd.date_range("2026-01-01", periods=n, freq="min"))
+    log.insert(3, "unit", (np.arange(n) % 3 == 0))  # a boolean id column
+    return log
+
+
+def as_written(log: pd.DataFrame, kind: str) -> pd.DataFrame:
+    """Alarm columns as a real log stores them: nullable integers (Parquet) or CSV cells."""
+    out = log.copy()
+    if kind == "parquet":
+        for c in out.columns[4:]:
+            out[c] = out[c].astype("Int8")
+    return out
+
+
+@pytest.mark.parametrize("kind", ["parquet", "csv"])
+@pytest.mark.parametrize("out_kind", ["parquet", "csv"])
+def test_chunked_equals_in_memory(net, tmp_path, monkeypatch, kind, out_kind):
+    log = fleet_log(net, 2000)
+    path = tmp_path / f"log.{kind}"
+    written = as_written(log, kind)
+    if kind == "parquet":
+        pq.write_table(pa.Table.from_pandas(written, preserve_index=False), path,
+                       row_group_size=300)
+    else:
+        written.to_csv(path, index=False)
+    reference = diagnose_batch(
+        net, pd.read_parquet(path) if kind == "parquet" else pd.read_csv(path),
+        id_columns=("train", "drive_id", "timestamp", "unit"),
+    )
+    calls = []
+    original = engines.marginals
+    monkeypatch.setattr(engines, "marginals", lambda *a, **k: calls.append(1) or original(*a, **k))
+    out = tmp_path / f"post.{out_kind}"
+    result = diagnose_log_file(net, path, out, chunk_rows=128)
+    assert result.chunks >= 16 and result.rows == len(log)
+    distinct = len(log.iloc[:, 4:].fillna(-1).drop_duplicates())
+    assert result.patterns == distinct == len(calls)
+    got = pd.read_parquet(out) if out_kind == "parquet" else pd.read_csv(out)
+    expected = reference
+    if out_kind == "csv":  # the in-memory table as the CLI wrote it before, read back
+        reference.to_csv(tmp_path / "ref.csv", index=False)
+        expected = pd.read_csv(tmp_path / "ref.csv")
+    pd.testing.assert_frame_equal(got, expected, check_exact=False, rtol=0, atol=1e-12)
+    assert list(got.columns) == ["train", "drive_id", "timestamp", "unit", *net.components]
+
+
+def test_chunk_boundaries_do_not_change_the_codes(net, tmp_path):
+    log = fleet_log(net, 500, seed=4)
+    path = tmp_path / "log.csv"
+    log.to_csv(path, index=False)
+    layout = alarm_log_layout(net, path)
+    whole = np.concatenate([c.codes for c in iter_log_chunks(net, layout, chunk_rows=10_000)])
+    split = np.concatenate([c.codes for c in iter_log_chunks(net, layout, chunk_rows=7)])
+    np.testing.assert_array_equal(whole, split)
+    expected = log[list(layout.nodes)].fillna(-1).to_numpy().astype(np.int8)
+    np.testing.assert_array_equal(whole, expected)
+
+
+def test_named_id_columns_and_residuals_output(net, tmp_path):
+    r0, r1 = net.residuals[:2]
+    log = pd.DataFrame({"fleet_no": ["A", "B", "C"], "when": [0.0, 1.0, 2.0],
+                        r0: [0.1, 3.0, np.nan], f"{r0}_alarm": [0, 1, None],
+                        f"{r0}_invalid": [False, False, True], r1: [0, 0, 1]})
+    path = tmp_path / "log.parquet"
+    log.to_parquet(path, index=False)
+    layout = alarm_log_layout(net, path, id_columns=["fleet_no", "when"])
+    assert layout.id_columns == ("fleet_no", "when")
+    assert layout.nodes == (r0, r1) and layout.sources == (f"{r0}_alarm", r1)
+    result = diagnose_log_file(net, path, tmp_path / "p.parquet",
+                               id_columns=["fleet_no", "when"])
+    got = pd.read_parquet(tmp_path / "p.parquet")
+    ref = diagnose_batch(net, pd.DataFrame({"fleet_no": ["A", "B", "C"], "when": [0.0, 1.0, 2.0],
+                                            r0: [0, 1, None], r1: [0, 0, 1]}),
+                         id_columns=("fleet_no", "when"))
+    pd.testing.assert_frame_equal(got, ref, check_exact=False, rtol=0, atol=1e-12)
+    assert result.id_columns == ("fleet_no", "when")
+
+
+def test_empty_log_writes_the_header(net, tmp_path):
+    path = tmp_path / "log.csv"
+    path.write_text("train,timestamp," + ",".join(net.residuals) + "\n")
+    diagnose_log_file(net, path, tmp_path / "p.csv")
+    assert (tmp_path / "p.csv").read_text().strip() == ",".join(
+        ["train", "timestamp", *net.components])
+
+
+@pytest.mark.parametrize("text, kind, message", [
+    ("train,R_x\nT1,0\n", "csv", r"column 'R_x': not a node of the network; expected"),
+    ("train,{r}\nT1,0\nT1,1\nT1,2\n", "csv", r"row 2, column '{r}': unknown state 2; expected"),
+    ("train,{r}\nT1,0\nT1,0.5\n", "csv", r"row 1, column '{r}': unknown state 0.5; expected"),
+    ("train,{r}\nT1,yes\n", "csv", r"row 0, column '{r}': unknown state 'yes'; expected"),
+    ("\xff\xfe\x00garbage", "parquet", r"is not a readable Parquet file"),
+    ("train,{r}\nT1,0\n", "txt", r"unknown format '\.txt'; expected a \.csv or \.parquet"),
+])
+def test_bad_logs_give_one_line_errors(net, tmp_path, text, kind, message):
+    r = net.residuals[0]
+    path = tmp_path / f"log.{kind}"
+    path.write_text(text.format(r=r), encoding="latin-1")
+    with pytest.raises(NetworkSpecificationError, match=message.format(r=r)) as info:
+        diagnose_log_file(net, path, tmp_path / "p.parquet", chunk_rows=1)
+    assert "\n" not in str(info.value) and str(path) in str(info.value)
+    assert not (tmp_path / "p.parquet").exists()
+
+
+def test_missing_log_and_bad_id_column(net, tmp_path):
+    with pytest.raises(NetworkSpecificationError, match=r"^alarm log file '.*none\.parquet' "
+                                                        r"does not exist$"):
+        diagnose_log_file(net, tmp_path / "none.parquet", tmp_path / "p.parquet")
+    path = tmp_path / "log.csv"
+    path.write_text(f"train,{net.residuals[0]}\nT1,0\n")
+    with pytest.raises(NetworkSpecificationError, match=r"id column 'car' is not a column"):
+        diagnose_log_file(net, path, tmp_path / "p.parquet", id_columns=["car"])
+    with pytest.raises(NetworkSpecificationError, match=r"expected a file ending in \.csv"):
+        diagnose_log_file(net, path, tmp_path / "p.json")
+
+
+def test_failed_run_leaves_the_output_untouched(net, tmp_path):
+    r = net.residuals[0]
+    path = tmp_path / "log.csv"
+    path.write_text(f"train,{r}\n" + "T1,0\n" * 50 + "T1,7\n")
+    out = tmp_path / "p.csv"
+    out.write_text("previous\n")
+    with pytest.raises(NetworkSpecificationError, match=r"row 50, column"):
+        diagnose_log_file(net, path, out, chunk_rows=8)
+    assert out.read_text() == "previous\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["log.csv", "p.csv"]
