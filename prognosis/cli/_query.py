@@ -43,7 +43,14 @@ def register(sub: Any) -> None:
                         "--out; one row of posteriors per log row (repeated patterns "
                         "computed once)")
     p.add_argument("--out", metavar="FILE.csv|parquet", default=None,
-                   help="with --log: write the posterior table here instead of stdout")
+                   help="with --log: write the posterior table here instead of stdout "
+                        "(the log is then read and written in chunks, in bounded memory)")
+    p.add_argument("--id-columns", metavar="A,B,...", default=None,
+                   help="with --log: the columns that identify a row (default: those of "
+                        "train, train_id, drive, drive_id, unit, car, vehicle, timestamp, "
+                        "time, t, scenario_id present)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="with --log --out: no progress bar (it is shown on a terminal only)")
     add_format(p)
     p.set_defaults(func=_query)
 
@@ -146,7 +153,8 @@ def parse_soft_evidence(items: list[str]) -> dict[str, tuple[float, ...]]:
 
 
 #: Columns of an alarm log that identify a row rather than observe a node.
-ID_COLUMNS = ("time", "train", "t", "scenario_id", "vehicle", "drive")
+ID_COLUMNS = ("train", "train_id", "drive", "drive_id", "unit", "car", "vehicle",
+              "timestamp", "time", "t", "scenario_id")
 
 
 def alarm_log_frame(net: Any, path: Path) -> tuple[Any, tuple[str, ...]]:
@@ -228,12 +236,16 @@ def _query(args: argparse.Namespace) -> int:
             raise DataError("--log: give either an alarm log or --evidence/--soft, not both")
         if not Path(args.log).is_file():
             raise DataError(f"--log {args.log}: no such file; expected a CSV alarm log")
-        log, ids = alarm_log_frame(net, Path(args.log))
-        table = diagnose_batch(net, log, engine=args.engine, targets=targets, id_columns=ids)
+        named = _id_columns(args.id_columns)
         if args.out is not None:
-            _write_table(table, Path(args.out))
-            say(f"{len(table)} rows of posteriors written to {args.out}")
-            return 0
+            return _query_log_file(net, args, targets, named)
+        log, ids = alarm_log_frame(net, Path(args.log))
+        if named is not None:
+            missing = [c for c in named if c not in log.columns]
+            if missing:
+                raise DataError(f"--id-columns: {missing[0]!r} is not a column of {args.log}")
+            ids = named
+        table = diagnose_batch(net, log, engine=args.engine, targets=targets, id_columns=ids)
         if args.format == "json":
             emit(table.to_dict(orient="records"))
         else:
@@ -254,6 +266,36 @@ def _query(args: argparse.Namespace) -> int:
     return 0
 
 
+def _id_columns(text: str | None) -> tuple[str, ...] | None:
+    if text is None:
+        return None
+    names = tuple(c.strip() for c in text.split(","))
+    if not all(names):
+        raise DataError(f"--id-columns {text!r}: expected column names separated by commas")
+    return names
+
+
+def _query_log_file(net: Any, args: argparse.Namespace, targets: Any,
+                    named: tuple[str, ...] | None) -> int:
+    import sys
+
+    from prognosis.fleet import diagnose_log_file
+
+    out = Path(args.out)
+    if out.suffix.lower() not in (".csv", ".parquet"):
+        raise DataError(f"--out {out}: expected a file ending in .csv or .parquet")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise DataError(f"--out {out}: cannot create its folder ({err.strerror})") from None
+    result = diagnose_log_file(net, args.log, out, engine=args.engine, id_columns=named,
+                               targets=targets,
+                               progress=not args.no_progress and sys.stderr.isatty())
+    say(f"{result.rows} rows of posteriors written to {args.out} ({result.patterns} distinct "
+        f"alarm patterns)")
+    return 0
+
+
 def _paths(args: argparse.Namespace) -> int:
     from prognosis.inference import propagation_paths
 
@@ -271,20 +313,3 @@ def _paths(args: argparse.Namespace) -> int:
         emit_table(records, list(table.columns), args.format)
     return 0
 
-
-def _write_table(table: Any, out: Path) -> None:
-    suffix = out.suffix.lower()
-    if suffix not in (".csv", ".parquet"):
-        raise DataError(f"--out {out}: expected a file ending in .csv or .parquet")
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise DataError(f"--out {out}: cannot create its folder ({err.strerror})") from None
-    from bg_core.fileio import atomic_write
-
-    if suffix == ".csv":
-        with atomic_write(out, "w") as fh:
-            table.to_csv(fh, index=False)
-    else:
-        with atomic_write(out, "wb") as fh:
-            table.to_parquet(fh, index=False)

@@ -160,3 +160,62 @@ def test_failed_run_leaves_the_output_untouched(net, tmp_path):
         diagnose_log_file(net, path, out, chunk_rows=8)
     assert out.read_text() == "previous\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["log.csv", "p.csv"]
+
+
+# ---------------------------------------------------------------- command line
+
+
+@pytest.fixture(scope="module")
+def net_file(net, tmp_path_factory):
+    from prognosis.network import load_network, save_network
+
+    path = save_network(net, tmp_path_factory.mktemp("net") / "net.bif")
+    return path, load_network(path, infer_layers=True)
+
+
+def run(capsys, *argv):
+    from prognosis.cli import main
+
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_cli_query_log_out_streams_the_log(capsys, net_file, tmp_path):
+    path, loaded = net_file
+    log = fleet_log(loaded, 700, seed=2).rename(columns={"train": "fleet_no"})
+    written = as_written(log, "parquet")
+    log_file = tmp_path / "fleet.parquet"
+    pq.write_table(pa.Table.from_pandas(written, preserve_index=False), log_file,
+                   row_group_size=100)
+    out = tmp_path / "deep" / "post.parquet"
+    code, text, err = run(capsys, "query", path, "--log", log_file, "--out", out,
+                          "--id-columns", "fleet_no,drive_id,timestamp,unit")
+    assert code == 0, err
+    assert text.startswith("700 rows of posteriors written to")
+    got = pd.read_parquet(out)
+    ref = diagnose_batch(loaded, pd.read_parquet(log_file),
+                         id_columns=("fleet_no", "drive_id", "timestamp", "unit"))
+    pd.testing.assert_frame_equal(got, ref, check_exact=False, rtol=0, atol=1e-12)
+    # without --id-columns the unknown id column is named in a one-line error
+    code, _, err = run(capsys, "query", path, "--log", log_file, "--out", out)
+    assert code == 2 and "'fleet_no'" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["--log", "{dir}/bad.csv", "--out", "{dir}/p.parquet"], "row 1, column '{r}'"),
+    (["--log", "{dir}/bad.csv", "--out", "{dir}/p.txt"], "--out"),
+    (["--log", "{dir}/none.parquet", "--out", "{dir}/p.parquet"], "none.parquet"),
+    (["--log", "{dir}/bad.csv", "--out", "{dir}/p.csv", "--id-columns", "car"], "'car'"),
+    (["--log", "{dir}/bad.csv", "--id-columns", "car"], "'car'"),
+    (["--log", "{dir}/bad.csv", "--out", "{dir}/p.csv", "--id-columns", "a,,b"], "--id-columns"),
+])
+def test_cli_bad_logs_exit_2_with_one_line(capsys, net_file, tmp_path, argv, needle):
+    path, loaded = net_file
+    r = loaded.residuals[0]
+    (tmp_path / "bad.csv").write_text(f"train,{r}\nT1,0\nT1,3\n")
+    argv = [a.format(dir=tmp_path) for a in argv]
+    code, _, err = run(capsys, "query", path, *argv)
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert needle.format(r=r) in err
