@@ -270,7 +270,7 @@ def _raw_chunks(layout: AlarmLogLayout, chunk_rows: int) -> Iterator[tuple[Any, 
                                                                columns=wanted):
             ids = pa.Table.from_batches([batch.select(list(layout.id_columns))]) \
                 if layout.id_columns else pa.table({"__rows": pa.nulls(batch.num_rows)})
-            values = {c: batch.column(c).to_numpy(zero_copy_only=False) for c in layout.sources}
+            values = {c: batch.column(c) for c in layout.sources}
             yield ids, values
         return
     with pd.read_csv(layout.path, usecols=wanted, chunksize=chunk_rows) as reader:
@@ -308,8 +308,62 @@ def _cast_ids(layout: AlarmLogLayout, ids: Any, schema: Any) -> Any:
     return pa.table(columns, schema=schema)
 
 
+def _numeric(values: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(small integers, missing mask) of an integer, boolean or integer-valued float column,
+    or (None, None) for any other column."""
+    import pyarrow as pa
+
+    missing = None
+    if isinstance(values, pa.Array):
+        if not (pa.types.is_integer(values.type) or pa.types.is_boolean(values.type)):
+            return _numeric(values.to_numpy(zero_copy_only=False))
+        if values.null_count:
+            missing = values.is_null().to_numpy(zero_copy_only=False)
+            values = values.fill_null(False if pa.types.is_boolean(values.type) else 0)
+        values = values.to_numpy(zero_copy_only=False)
+    values = np.asarray(values)
+    if values.dtype.kind == "f":
+        nan = np.isnan(values)
+        filled = np.where(nan, 0.0, values)
+        if not np.array_equal(filled, np.round(filled)) or (
+                len(filled) and np.abs(filled).max() > 2**31):
+            return None, None
+        return filled.astype(np.int64), (nan if nan.any() else None)
+    if values.dtype.kind not in "iub":
+        return None, None
+    return values, missing
+
+
 def _code_column(layout: AlarmLogLayout, net: PrognosisNetwork, node: str, values: Any,
                  offset: int) -> np.ndarray:
+    states = net.states[node]
+    ints, missing = _numeric(values)
+    if ints is not None and len(ints):
+        boolean = ints.dtype.kind == "b"
+        ints = ints.view(np.int8) if boolean else ints
+        seen = ints if missing is None else ints[~missing]
+        lo = int(seen.min()) if len(seen) else 0
+        hi = int(seen.max()) if len(seen) else 0
+        if hi - lo < 4096:
+            lookup = np.full(hi - lo + 1, -1, dtype=np.int8)
+            for v in (np.flatnonzero(np.bincount((seen - lo).astype(np.intp))) + lo).tolist():
+                text = repr(bool(v)) if boolean else str(v)
+                if text not in states:
+                    hit = (ints == v) if missing is None else ((ints == v) & ~missing)
+                    row = offset + int(np.flatnonzero(hit)[0])
+                    column = layout.sources[layout.nodes.index(node)]
+                    shown = bool(v) if boolean else v
+                    raise NetworkSpecificationError(
+                        f"alarm log file '{layout.path}', row {row}, column {column!r}: "
+                        f"unknown state {shown!r}; expected one of {states} or an empty cell"
+                    )
+                lookup[v - lo] = states.index(text)
+            codes = lookup[np.clip(ints, lo, hi) - lo]
+            if missing is not None:
+                codes[missing] = -1
+            return codes
+    if not isinstance(values, np.ndarray):
+        values = values.to_numpy(zero_copy_only=False)
     codes, uniques = pd.factorize(values, use_na_sentinel=True)
     states = net.states[node]
     lookup = np.empty(len(uniques) + 1, dtype=np.int8)
@@ -396,7 +450,7 @@ def _coded(net: PrognosisNetwork, layout: AlarmLogLayout,
             ) from err
         ids, values = item
         n = ids.num_rows
-        codes = np.empty((n, len(layout.nodes)), dtype=np.int8)
+        codes = np.empty((n, len(layout.nodes)), dtype=np.int8, order="F")
         for j, (node, column) in enumerate(zip(layout.nodes, layout.sources, strict=True)):
             codes[:, j] = _code_column(layout, net, node, values[column], offset)
         yield LogChunk(offset, ids, codes)
@@ -553,10 +607,11 @@ def diagnose_log_file(
                         cache[key] = len(table)
                         table.append(np.array([float(marginals[n][i]) for n, i in index]))
                     rowmap[g] = cache[key]
-                values = np.stack(table)[rowmap][labels] if len(labels) else \
-                    np.empty((0, len(columns)))
+                known = np.asfortranarray(np.stack(table)) if table else \
+                    np.empty((0, len(columns)), order="F")
+                rowof = rowmap[labels]
                 arrays = [chunk.ids.column(c) for c in layout.id_columns]
-                arrays += [pa.array(values[:, j], type=pa.float64())
+                arrays += [pa.array(known[:, j][rowof], type=pa.float64())
                            for j in range(len(columns))]
                 ids = pa.table(arrays, names=names)
                 if out_kind == ".parquet":
