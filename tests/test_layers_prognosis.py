@@ -39,7 +39,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("learning", ("noisy_or", "learning")),
     ("inference", ("evidence", "engines", "mpe", "paths", "batch", "inference")),
     # fleet logs streamed through the batch posteriors, and the maintenance list
-    ("fleet", ("fleet",)),
+    ("fleet", ("fleet", "fleet_report")),
     ("accuracy", ("accuracy_report", "accuracy_plots", "accuracy")),
     ("monitoring", ("monitoring",)),
     ("report figures and rendering", ("_report_figures", "report_render")),

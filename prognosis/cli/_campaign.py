@@ -66,13 +66,25 @@ def register(sub: Any) -> None:
     add_format(p, choices=("table", "json"))
     p.set_defaults(func=_learn)
 
-    p = sub.add_parser("report", help="write the report folder of a campaign")
-    p.add_argument("campaign", metavar="DIR", help="(training) campaign directory")
+    p = sub.add_parser("report", help="write the report folder of a campaign, or a fleet "
+                                      "maintenance list (--fleet)")
+    p.add_argument("campaign", metavar="DIR", nargs="?", default=None,
+                   help="(training) campaign directory (not with --fleet)")
     p.add_argument("--out", required=True, metavar="REPORT_DIR", help="report folder")
     p.add_argument("--network", metavar="NETWORK.bif", default=None,
                    help="network to report on (default: learned from DIR)")
     p.add_argument("--test", metavar="DIR", default=None,
                    help="held-out campaign directory: adds the accuracy section")
+    p.add_argument("--fleet", metavar="POSTERIORS.parquet", default=None,
+                   help="posterior table of a fleet log (prognosis query --log --out): write "
+                        "a ranked maintenance list (maintenance.csv, index.html) instead")
+    p.add_argument("--log", metavar="ALARMS.parquet", default=None,
+                   help="with --fleet and --network: the alarm log of the posteriors, for the "
+                        "propagation path of each top entry")
+    p.add_argument("--id-columns", metavar="A,B,...", default=None,
+                   help="with --fleet: the id columns (as given to query --id-columns)")
+    p.add_argument("--threshold", type=float, default=0.5,
+                   help="with --fleet: posterior above which a window counts (default 0.5)")
     p.set_defaults(func=_report)
 
 
@@ -192,8 +204,40 @@ def _learn(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fleet_report(args: argparse.Namespace) -> int:
+    from prognosis.fleet_report import maintenance_list, write_maintenance_report
+    from prognosis.network import load_network
+
+    if args.campaign is not None or args.test is not None:
+        raise DataError("--fleet: give a posterior table or a campaign directory, not both")
+    for option, value in (("--fleet", args.fleet), ("--log", args.log),
+                          ("--network", args.network)):
+        if value is not None and not Path(value).is_file():
+            raise DataError(f"{option} {value}: no such file")
+    if args.log is not None and args.network is None:
+        raise DataError("--log: needs --network (the paths are ranked on the network)")
+    ids = None
+    if args.id_columns is not None:
+        ids = tuple(c.strip() for c in args.id_columns.split(","))
+        if not all(ids):
+            raise DataError(f"--id-columns {args.id_columns!r}: expected names separated by "
+                            "commas")
+    net = load_network(Path(args.network), infer_layers=True) if args.network else None
+    table = maintenance_list(args.fleet, id_columns=ids, threshold=args.threshold,
+                             network=net, log=args.log, log_id_columns=ids)
+    csv, page = write_maintenance_report(table, args.out,
+                                         note=f"Posterior table: {Path(args.fleet).name}")
+    say(f"maintenance list of {len(table)} entries written to {page.resolve()} and {csv.name}")
+    return 0
+
+
 def _report(args: argparse.Namespace) -> int:
     from prognosis.pipeline import report_from_directory
+
+    if args.fleet is not None:
+        return _fleet_report(args)
+    if args.campaign is None:
+        raise DataError("report: give a campaign directory, or --fleet POSTERIORS")
 
     for d in (args.campaign, args.test):
         if d is not None and not Path(d).is_dir():

@@ -219,3 +219,155 @@ def test_cli_bad_logs_exit_2_with_one_line(capsys, net_file, tmp_path, argv, nee
     assert code == 2, err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert needle.format(r=r) in err
+
+
+# ---------------------------------------------------------------- maintenance list
+
+
+def hand_made_posteriors() -> pd.DataFrame:
+    """Two trains, two drives; by hand: T2/d1 stator peaks highest (0.9) once; T1/d0 rotor
+    and T1/d1 stator both peak at 0.8, the rotor in more windows; T1/d0 stator equals T2/d0
+    bearing at 0.6 with one window above, T2/d0 bearing later at 0.55 (latest) vs 0.1."""
+    rows = [
+        # train, drive, timestamp, stator, rotor, bearing
+        ("T1", 0, 0, 0.6, 0.8, 0.0),
+        ("T1", 0, 1, 0.1, 0.8, 0.0),
+        ("T1", 0, 2, 0.1, 0.7, 0.0),
+        ("T1", 1, 0, 0.8, 0.1, 0.0),
+        ("T1", 1, 1, 0.2, 0.1, 0.0),
+        ("T2", 0, 0, 0.0, 0.0, 0.6),
+        ("T2", 0, 1, 0.0, 0.0, 0.55),
+        ("T2", 1, 1, 0.9, 0.0, 0.0),
+        ("T2", 1, 0, 0.3, 0.0, 0.0),  # out of time order: the latest window is t=1
+    ]
+    return pd.DataFrame(rows, columns=["train", "drive", "timestamp", "stator", "rotor",
+                                       "bearing"])
+
+
+def test_maintenance_list_ranks_a_hand_made_case(tmp_path):
+    from prognosis.fleet_report import maintenance_list
+
+    post = hand_made_posteriors()
+    table = maintenance_list(post)
+    order = [tuple(r) for r in table[["train", "drive", "component"]].to_numpy().tolist()]
+    assert order == [
+        ("T2", 1, "stator"),  # 0.9
+        ("T1", 0, "rotor"),  # 0.8 in three windows
+        ("T1", 1, "stator"),  # 0.8 in one
+        ("T2", 0, "bearing"),  # 0.6 in two windows
+        ("T1", 0, "stator"),  # 0.6 in one
+        ("T1", 1, "rotor"),  # 0.1
+        # never above zero: by train, drive, component
+        ("T1", 0, "bearing"), ("T1", 1, "bearing"), ("T2", 0, "rotor"), ("T2", 0, "stator"),
+        ("T2", 1, "bearing"), ("T2", 1, "rotor"),
+    ]
+    first = table.iloc[0]
+    assert first["probability"] == 0.9 and first["latest_probability"] == 0.9
+    assert first["time_of_max"] == 1 and first["row"] == 7 and first["windows"] == 2
+    rotor = table.iloc[1]
+    assert rotor["windows_above"] == 3 and rotor["latest_probability"] == 0.7
+    assert rotor["time_of_max"] == 0 and rotor["latest_time"] == 2
+    # equal maxima (0.6): the bearing is still above the threshold in its latest window
+    fourth, fifth = table.iloc[3], table.iloc[4]
+    assert (fourth["train"], fourth["component"]) == ("T2", "bearing")
+    assert (fifth["train"], fifth["drive"], fifth["component"]) == ("T1", 0, "stator")
+    assert fourth["windows_above"] == 2 and fifth["windows_above"] == 1
+    assert list(table["rank"]) == list(range(1, 13)) and len(table) == 12
+    assert table["probability"].is_monotonic_decreasing
+    # read in chunks of two rows, from Parquet and from CSV: the same list
+    post.to_parquet(tmp_path / "p.parquet", index=False)
+    post.to_csv(tmp_path / "p.csv", index=False)
+    for source in (tmp_path / "p.parquet", tmp_path / "p.csv"):
+        pd.testing.assert_frame_equal(maintenance_list(source, chunk_rows=2), table,
+                                      check_dtype=False)
+    # a higher threshold counts fewer windows
+    assert maintenance_list(post, threshold=0.75).iloc[1]["windows_above"] == 2
+
+
+def test_maintenance_list_paths_follow_the_pattern_of_the_maximum(net, tmp_path):
+    from prognosis.fleet_report import maintenance_list
+    from prognosis.paths import propagation_paths
+
+    log = fleet_log(net, 300, seed=5)
+    log_file = tmp_path / "log.csv"
+    log.to_csv(log_file, index=False)
+    diagnose_log_file(net, log_file, tmp_path / "post.parquet")
+    table = maintenance_list(tmp_path / "post.parquet", network=net, log=log_file,
+                             paths_for=5, chunk_rows=64)
+    assert table["path"].head(5).str.len().gt(0).any()
+    assert (table["path"].iloc[5:] == "").all()
+    for entry in table.head(5).itertuples():
+        row = log.iloc[int(entry.row)]
+        hard = {r: str(int(row[r])) for r in net.residuals if not pd.isna(row[r])}
+        ranked = propagation_paths(net, hard, top=None, prefer_variables=True)
+        mine = ranked[ranked["component"] == entry.component]
+        assert entry.path == (mine["path"].iloc[0] if len(mine) else "")
+        assert entry.train == row["train"]
+    # a log that does not match the table row for row is refused
+    shuffled = log.iloc[::-1]
+    shuffled.to_csv(tmp_path / "other.csv", index=False)
+    with pytest.raises(NetworkSpecificationError, match=r"row \d+, column 'train'"):
+        maintenance_list(tmp_path / "post.parquet", network=net, log=tmp_path / "other.csv")
+
+
+def test_cli_report_fleet_end_to_end(capsys, net_file, tmp_path):
+    from html.parser import HTMLParser
+
+    path, loaded = net_file
+    log = fleet_log(loaded, 400, seed=6)
+    log_file = tmp_path / "fleet.parquet"
+    as_written(log, "parquet").to_parquet(log_file, index=False)
+    post = tmp_path / "post.parquet"
+    assert run(capsys, "query", path, "--log", log_file, "--out", post)[0] == 0
+    out = tmp_path / "report"
+    code, text, err = run(capsys, "report", "--fleet", post, "--out", out, "--network", path,
+                          "--log", log_file)
+    assert code == 0, err
+    assert "maintenance list" in text
+    table = pd.read_csv(out / "maintenance.csv")
+    assert list(table.columns[:4]) == ["rank", "train", "drive_id", "unit"]
+    assert "path" in table.columns and table["probability"].is_monotonic_decreasing
+
+    class Cells(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.stack, self.rows, self.header = [], [], []
+
+        def handle_starttag(self, tag, attrs):
+            if tag in ("meta", "link", "br", "hr", "img", "input"):
+                return  # void elements have no end tag
+            self.stack.append(tag)
+            if tag == "tr":
+                self.rows.append([])
+
+        def handle_endtag(self, tag):
+            assert self.stack and self.stack[-1] == tag, f"</{tag}> closes {self.stack[-1:]}"
+            self.stack.pop()
+
+        def handle_data(self, data):
+            if self.stack and self.stack[-1] in ("td", "th"):
+                self.rows[-1].append(data)
+
+    page = Cells()
+    page.feed((out / "index.html").read_text())
+    page.close()
+    assert page.stack == []
+    assert page.rows[0] == list(table.columns)
+    assert len(page.rows) - 1 == min(len(table), 200)
+    assert page.rows[1][1] == str(table.iloc[0]["train"])
+
+
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["report", "--out", "{dir}/r"], "--fleet"),
+    (["report", "--fleet", "{dir}/none.parquet", "--out", "{dir}/r"], "none.parquet"),
+    (["report", "--fleet", "{dir}/post.csv", "--out", "{dir}/r", "--threshold", "2"], "[0, 1]"),
+    (["report", "--fleet", "{dir}/post.csv", "--out", "{dir}/r", "--log", "{dir}/post.csv"],
+     "--network"),
+    (["report", "--fleet", "{dir}/post.csv", "--out", "{dir}/r", "--id-columns", "car"],
+     "'car'"),
+])
+def test_cli_report_fleet_bad_input_exits_2(capsys, tmp_path, argv, needle):
+    hand_made_posteriors().to_csv(tmp_path / "post.csv", index=False)
+    code, _, err = run(capsys, *[a.format(dir=tmp_path) for a in argv])
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err and needle in err
