@@ -292,7 +292,7 @@ def _with_paths(table: pd.DataFrame, net: PrognosisNetwork, log: str | os.PathLi
 
 def write_maintenance_report(
     table: pd.DataFrame, out: str | os.PathLike[str], *, title: str = "Fleet maintenance list",
-    html_rows: int = 200, note: str = "",
+    html_rows: int = 200, note: str = "", threshold: float = 0.5,
 ) -> tuple[Path, Path]:
     """Write a maintenance list as ``maintenance.csv`` and ``index.html`` in a folder.
 
@@ -308,6 +308,8 @@ def write_maintenance_report(
         Rows shown in the page (the CSV holds them all).
     note : str, optional
         A sentence under the title (the source of the list).
+    threshold : float, optional
+        Probabilities above this are highlighted in the page.
 
     Returns
     -------
@@ -342,7 +344,7 @@ def write_maintenance_report(
         csv = folder / "maintenance.csv"
         atomic_write_text(csv, table.to_csv(index=False))
         page = folder / "index.html"
-        atomic_write_text(page, _html(table, title, html_rows, note))
+        atomic_write_text(page, _html(table, title, html_rows, note, threshold))
     except OSError as err:
         raise NetworkSpecificationError(
             f"report folder '{folder}': cannot write it ({err.strerror or err})") from err
@@ -355,7 +357,8 @@ def _cell(value: Any) -> str:
     return html.escape(str(value))
 
 
-def _html(table: pd.DataFrame, title: str, html_rows: int, note: str) -> str:
+def _html(table: pd.DataFrame, title: str, html_rows: int, note: str,
+          threshold: float) -> str:
     shown = table.head(html_rows)
     head = "".join(f"<th scope=\"col\">{html.escape(str(c))}</th>" for c in shown.columns)
     body = []
@@ -363,7 +366,7 @@ def _html(table: pd.DataFrame, title: str, html_rows: int, note: str) -> str:
         cells = []
         for c, v in zip(shown.columns, record, strict=True):
             cls = ' class="num"' if isinstance(v, int | float | np.number) else ""
-            hot = ' class="num hot"' if c == "probability" and float(v) > 0.5 else cls
+            hot = ' class="num hot"' if c == "probability" and float(v) > threshold else cls
             cells.append(f"<td{hot}>{_cell(v)}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
     more = (f"<p>{len(table) - len(shown)} further rows in maintenance.csv.</p>"

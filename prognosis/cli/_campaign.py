@@ -226,7 +226,8 @@ def _fleet_report(args: argparse.Namespace) -> int:
     table = maintenance_list(args.fleet, id_columns=ids, threshold=args.threshold,
                              network=net, log=args.log, log_id_columns=ids)
     csv, page = write_maintenance_report(table, args.out,
-                                         note=f"Posterior table: {Path(args.fleet).name}")
+                                         note=f"Posterior table: {Path(args.fleet).name}",
+                                         threshold=args.threshold)
     say(f"maintenance list of {len(table)} entries written to {page.resolve()} and {csv.name}")
     return 0
 
