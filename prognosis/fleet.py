@@ -442,6 +442,8 @@ def _coded(net: PrognosisNetwork, layout: AlarmLogLayout,
             item = next(raw)
         except StopIteration:
             return
+        except NetworkSpecificationError:
+            raise
         except (OSError, ValueError, pd.errors.ParserError) as err:
             text = " ".join(str(err).split())
             raise NetworkSpecificationError(

@@ -150,6 +150,28 @@ def test_missing_log_and_bad_id_column(net, tmp_path):
         diagnose_log_file(net, path, tmp_path / "p.json")
 
 
+def test_progress_bar_on_request(net, tmp_path, capsys):
+    path = tmp_path / "log.csv"
+    fleet_log(net, 50).to_csv(path, index=False)
+    diagnose_log_file(net, path, tmp_path / "p.csv", progress=True)
+    assert "query --log" in capsys.readouterr().err
+    diagnose_log_file(net, path, tmp_path / "p.csv")
+    assert capsys.readouterr().err == ""
+
+
+def test_csv_id_column_changing_type_is_named(net, tmp_path):
+    r = net.residuals[0]
+    path = tmp_path / "log.csv"
+    path.write_text(f"train,{r}\n" + "".join(f"{i},0\n" for i in range(10)) + "T9,0\n")
+    with pytest.raises(NetworkSpecificationError, match=r"log\.csv', id column 'train': values "
+                                                        r"of type \w*string after the first chunk"):
+        diagnose_log_file(net, path, tmp_path / "p.parquet", chunk_rows=4)
+    # a text id column that looks numeric in a later chunk is kept as text
+    path.write_text(f"train,{r}\n" + "".join(f"T{i},0\n" for i in range(10)) + "11,0\n")
+    diagnose_log_file(net, path, tmp_path / "p.parquet", chunk_rows=4)
+    assert pd.read_parquet(tmp_path / "p.parquet")["train"].tolist()[-1] == "11"
+
+
 def test_failed_run_leaves_the_output_untouched(net, tmp_path):
     r = net.residuals[0]
     path = tmp_path / "log.csv"
@@ -193,6 +215,7 @@ def test_cli_query_log_out_streams_the_log(capsys, net_file, tmp_path):
                           "--id-columns", "fleet_no,drive_id,timestamp,unit")
     assert code == 0, err
     assert text.startswith("700 rows of posteriors written to")
+    assert err == ""  # stderr is not a terminal: no progress bar
     got = pd.read_parquet(out)
     ref = diagnose_batch(loaded, pd.read_parquet(log_file),
                          id_columns=("fleet_no", "drive_id", "timestamp", "unit"))
