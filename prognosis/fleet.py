@@ -91,7 +91,7 @@ class LogChunk:
     ids : pyarrow.Table
         The id columns of these rows.
     codes : numpy.ndarray
-        ``(rows, len(layout.nodes))`` int8: the index of the cell's state among the node's
+        ``(rows, len(layout.nodes))`` int8, read-only: the index of the cell's state among the node's
         states, -1 for an empty cell (node unobserved).
 
     References
@@ -455,6 +455,7 @@ def _coded(net: PrognosisNetwork, layout: AlarmLogLayout,
         codes = np.empty((n, len(layout.nodes)), dtype=np.int8, order="F")
         for j, (node, column) in enumerate(zip(layout.nodes, layout.sources, strict=True)):
             codes[:, j] = _code_column(layout, net, node, values[column], offset)
+        codes.flags.writeable = False
         yield LogChunk(offset, ids, codes)
         offset += n
 
