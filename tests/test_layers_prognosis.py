@@ -40,6 +40,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # root priors for a horizon: laws, health histories and rates into a new network
     ("horizon priors", ("horizon_priors",)),
     ("inference", ("evidence", "engines", "mpe", "paths", "batch", "inference")),
+    # fleet logs streamed through the batch posteriors, and the maintenance list
+    ("fleet", ("fleet", "fleet_report")),
     ("accuracy", ("accuracy_report", "accuracy_plots", "accuracy")),
     ("monitoring", ("monitoring",)),
     ("report figures and rendering", ("_report_figures", "report_render")),
