@@ -1,0 +1,221 @@
+"""The diagnosis and prognosis pipeline on the source dissertation's EMU traction bond graph.
+
+The model (``data/models/dissertation_emu.toml``) rebuilds the bond graph of the source
+dissertation (three constant 240 V supply phases, motor electrical and mechanical
+capsules, gearbox, two wheels, bogie; table 5.1 parameters; the seven effort sensors
+De1-De7 of its chapter 6); ``dissertation_emu_sensors.toml`` adds the phase-1 current
+and the axle torque.  These tests check that
+
+* the fault catalogue and the campaign specification validate against the model;
+* the library main job, with small settings, gives the probabilities of the stator,
+  rotor, gearbox and wheel and ranked propagation paths;
+* the added sensors split the stator windings from the core and the wheel from the
+  gearbox in the fault signature matrix (isolability classes), while the seven sensors
+  of the source already split the stator windings from the rotor circuits;
+* every evaluated ARR is zero on fault-free noise-free trajectories to within 1e-6 of
+  its largest term.  The time derivatives of the measured signals are taken exactly
+  (the model is linear with constant coefficients: ``dy/dt = C (A x + b)``), so the
+  check is of the relations, not of a numerical differentiator.
+
+The table 5.1 windings (200 turns, a 0.3 ohm core resistance in conductance causality,
+1 H winding inertances) give eigenvalues down to -3.2e5 1/s, so the campaigns need an
+implicit solver; the main job's evaluator and calibration default to the explicit
+Dormand-Prince method, hence :func:`implicit_solver` below.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy
+
+from bg_core.arr import derive_arrs
+from bg_core.batch import compile_batch, simulate_batch
+from bg_core.causality import assign_causality
+from bg_core.equations import derive_state_equations
+from bg_core.fsm import fault_signature_matrix
+from bg_core.io import MODEL_DIR, load_model
+from bg_core.residuals import compile_residuals
+from bg_core._operators import D, Int
+
+DATA = Path(os.environ.get("BG_PROGNOSIS_DATA", Path(__file__).resolve().parents[2] / "data"))
+BASE = MODEL_DIR / "dissertation_emu.toml"
+VARIANT = MODEL_DIR / "dissertation_emu_sensors.toml"
+FAULTS = DATA / "faults" / "dissertation_emu.toml"
+SPEC = DATA / "campaigns" / "dissertation_emu.toml"
+
+
+@contextlib.contextmanager
+def implicit_solver(method: str = "rodas4") -> Iterator[None]:
+    """Make the campaign evaluator and the nominal calibration default to ``method``."""
+    import prognosis.evaluator as pe
+    import prognosis.nominal_calibration as nc
+
+    kw = nc.calibrate.__kwdefaults__
+    old_kw, old = kw["method"], pe.ScenarioEvaluator.__init__.__defaults__
+    kw["method"] = method
+    pe.ScenarioEvaluator.__init__.__defaults__ = tuple(
+        method if d == "dopri5" else d for d in old)
+    try:
+        yield
+    finally:
+        kw["method"] = old_kw
+        pe.ScenarioEvaluator.__init__.__defaults__ = old
+
+
+def catalogue_components(path: Path = FAULTS) -> dict[str, list[str]]:
+    """Parameter faults of the catalogue by component."""
+    from prognosis.catalogue import load_catalogue
+
+    out: dict[str, list[str]] = {}
+    for f in load_catalogue(path).faults:
+        if f.parameter:
+            out.setdefault(f.component, []).append(f.parameter)
+    return out
+
+
+def component_classes(arrs, components: dict[str, list[str]]) -> list[list[str]]:
+    """Isolability classes of catalogue components (rows OR-ed within a component)."""
+    faults = [p for ps in components.values() for p in ps]
+    fsm = fault_signature_matrix(arrs, faults=faults)
+    rows = {c: frozenset(j for p in ps for j in np.flatnonzero(fsm.matrix[fsm.faults.index(p)]))
+            for c, ps in components.items()}
+    groups: dict[frozenset, list[str]] = {}
+    for c, r in rows.items():
+        if r:
+            groups.setdefault(r, []).append(c)
+    return sorted(sorted(g) for g in groups.values())
+
+
+def exact_residuals(model: Path, times=(3.0, 7.0, 15.0, 30.0)) -> dict[str, tuple[float, float]]:
+    """Each ARR on a fault-free trajectory: (largest |residual|, largest |term|).
+
+    Measured signals are the outputs ``y = C x + d``; ``D^k`` of a signal expression
+    ``g = w.x + c`` is ``w A^(k-1) (A x + b)``; observer states are the model's states.
+    """
+    bg = load_model(model)
+    eqs = derive_state_equations(bg, assign_causality(bg))
+    xs = list(eqs.states)
+    pvals = {sympy.Symbol(p.name): v for p, v in zip(eqs.params, eqs.param_values)}
+    pvals |= {u: sympy.sympify(e).subs(pvals) for u, e in zip(eqs.inputs, eqs.input_exprs)}
+    f = eqs.rhs.subs(pvals)
+    A = np.array(f.jacobian(xs).evalf(), dtype=float)
+    b = np.array(f.subs({x: 0 for x in xs}).evalf(), dtype=float).ravel()
+    outs = dict(zip(eqs.outputs, eqs.out.subs(pvals)))
+    arrs = derive_arrs(bg)
+    ev = compile_residuals(arrs)
+    known = {sympy.Symbol(k): v for k, v in ev.values.items()}
+    known |= {sympy.Symbol(k): e.subs(known) for k, e in ev.input_exprs.items()}
+    by_name = {x.name: x for x in xs}
+    k = compile_batch(eqs)
+    r = simulate_batch(k, np.asarray(eqs.param_values, float)[None, :], max(times),
+                       t_eval=np.asarray(times), method="rodas4", rtol=1e-11, atol=1e-13)
+    X = np.asarray(r.x[0], dtype=float)                       # (n_times, n_states)
+    to_states = {sympy.Symbol(n): e for n, e in outs.items()}
+    to_states |= {sympy.Symbol(n): by_name[n] for n in by_name}
+
+    def linear(g: sympy.Expr) -> tuple[np.ndarray, float]:
+        fn = sympy.lambdify(xs, g, "numpy")
+        c = float(fn(*np.zeros(len(xs))))
+        w = np.array([float(fn(*row)) - c for row in np.eye(len(xs))])
+        return w, c
+
+    result = {}
+    for arr in arrs:
+        expr = arr.expr.subs(known)
+        assert not expr.has(Int), f"{arr.name}: integral of a signal"
+        atoms = sorted(expr.atoms(D), key=lambda a: -sympy.count_ops(a))
+        holders, values = [], []
+        for n, atom in enumerate(atoms):
+            order, g = 0, atom
+            while isinstance(g, D):
+                order, g = order + 1, g.args[0]
+            w, _ = linear(g.subs(to_states))
+            for _ in range(order - 1):
+                w = w @ A
+            values.append(X @ A.T @ w + w @ b)
+            holders.append(sympy.Symbol(f"_d{n}"))
+        body = expr.subs(dict(zip(atoms, holders)), simultaneous=True).subs(to_states)
+        terms = sympy.Add.make_args(sympy.expand(body)) if len(str(body)) < 20000 \
+            else sympy.Add.make_args(body)
+        fn = sympy.lambdify([*xs, *holders], [body, *terms], "numpy")
+        vals = np.array([[float(v) for v in fn(*X[i], *[d[i] for d in values])]
+                         for i in range(len(X))])
+        result[arr.name] = (float(np.abs(vals[:, 0]).max()), float(np.abs(vals[:, 1:]).max()))
+    return result
+
+
+# ----------------------------------------------------------------------------- tests
+
+
+def test_catalogue_and_spec_validate_against_the_model():
+    from prognosis.campaign_spec import check_spec, load_campaign_spec
+    from prognosis.catalogue import load_catalogue, validate_catalogue
+
+    bg = load_model(BASE)
+    cat = load_catalogue(FAULTS)
+    sensors = [n for n, s in bg.sensors.items() if s.diagnostic]
+    validate_catalogue(cat, bg.parameters, sensors)
+    spec = load_campaign_spec(SPEC)
+    check_spec(spec, bg, BASE, cat, FAULTS)
+    assert {"stator", "rotor", "gearbox", "wheel", "bogie", "core", "bearing"} <= set(
+        cat.components)
+    assert {f"sensor_De{i}" for i in range(1, 8)} <= set(cat.components)
+    # the motor survey split: bearings > stator > rotor (EPRI 1983; IEEE MRWG 1985)
+    rate = {c: sum(f.failure_rate for f in cat.faults_of(c)) for c in cat.components}
+    assert rate["bearing"] > rate["stator"] > rate["rotor"]
+    assert rate["stator"] / (rate["bearing"] + rate["stator"] + rate["rotor"]
+                             + rate["core"]) == pytest.approx(0.365, abs=0.01)
+    # the variant keeps every parameter and sensor of the base model
+    var = load_model(VARIANT)
+    validate_catalogue(cat, var.parameters, [n for n, s in var.sensors.items() if s.diagnostic])
+    assert set(sensors) < {n for n, s in var.sensors.items() if s.diagnostic}
+
+
+def test_seven_sensors_split_stator_from_rotor_not_wheel_from_gearbox():
+    classes = component_classes(derive_arrs(load_model(BASE)), catalogue_components())
+    assert ["bearing", "gearbox", "wheel"] in classes
+    assert ["core", "stator"] in classes
+    assert ["rotor"] in classes and ["bogie"] in classes
+
+
+def test_added_sensors_split_stator_from_rotor_and_wheel_from_gearbox():
+    classes = component_classes(derive_arrs(load_model(VARIANT)), catalogue_components())
+    assert classes == [["bearing", "gearbox"], ["bogie"], ["core"], ["rotor"], ["stator"],
+                       ["wheel"]]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model", [BASE, VARIANT], ids=["seven_sensors", "added_sensors"])
+def test_fault_free_residuals_vanish(model):
+    res = exact_residuals(model)
+    assert len(res) == (7 if model == BASE else 9)
+    for name, (r, scale) in res.items():
+        assert scale > 0, name
+        assert r <= 1e-6 * scale, f"{name}: |r| = {r:.3g}, largest term {scale:.3g}"
+
+
+@pytest.mark.slow
+def test_small_main_job_gives_component_probabilities_and_paths(tmp_path):
+    from prognosis.pipeline import run_main_job
+
+    with implicit_solver():
+        job = run_main_job(tmp_path / "report", BASE, train_scenarios=150,
+                           test_scenarios=60, workers=1, progress_bars=False)
+    post = job.diagnosis.posterior if hasattr(job.diagnosis, "posterior") else None
+    summary = job.summary()
+    probs = summary["example"]["posterior_faulty"]
+    for c in ("stator", "rotor", "gearbox", "wheel"):
+        assert 0.0 <= probs[c] <= 1.0, (c, probs[c])
+    paths = summary["example"]["paths"]
+    assert paths and all(p["path"].startswith(p["component"]) for p in paths)
+    assert [p["rank"] for p in paths] == list(range(1, len(paths) + 1))
+    acc = summary["accuracy"]
+    assert acc["n_scenarios"] > 0 and 0.0 <= acc["top1"] <= 1.0
+    assert job.index.exists()
+    del post
