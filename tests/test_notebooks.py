@@ -1,12 +1,15 @@
 """Execute the notebooks with small parameters and check what they conclude.
 
-``notebooks/propagation_study.ipynb`` is run in a fresh kernel (nbclient, the kernel of
+``notebooks/propagation_study.ipynb`` and ``notebooks/dissertation.ipynb`` are each run in a fresh kernel (nbclient, the kernel of
 ipykernel that the ``test`` extra installs) with ``BG_PROGNOSIS_SMALL=1``.  A probe cell
 appended to the in-memory copy prints the study's key tables as JSON, so the test checks
 numbers the notebook computed, not its text: every cell ran without error or warning
 output, the time-to-alarm table has one row per fault and severity, and the wheel radius
 loss is seen by the residuals its fault-signature row marks and not by the electrical
-relations that cannot contain the wheel radius.
+relations that cannot contain the wheel radius.  For the dissertation notebook: the
+settling times and signs of the power-on transient, the isolability classes with the seven
+sensors of the source and with the two added ones, and component probabilities and paths
+from the network learned on its small campaign.
 """
 
 from __future__ import annotations
@@ -164,3 +167,87 @@ def test_propagation_dag_links_wheel_to_its_variables(study):
     edges = {tuple(e) for e in study["dag"]}
     assert ("wheel", "F_t") in edges
     assert not any(u == "rotor" and v in {"T_mesh", "F_t", "w_c"} for u, v in edges)
+
+
+DISSERTATION = NOTEBOOKS / "dissertation.ipynb"
+
+_DISSERTATION_PROBE = r'''
+import json as _json
+print("@@PROBE@@" + _json.dumps({
+    "small": SMALL,
+    "settling": settling.to_dict(orient="records"),
+    "classes7": classes7,
+    "classes9": classes9,
+    "posteriors": posterior_table.to_dict(orient="records"),
+    "paths": path_table.to_dict(orient="records"),
+    "residuals": residuals,
+}, default=float))
+'''
+
+
+def _execute(path: Path, probe: str) -> dict:
+    nb = nbformat.read(path, as_version=4)
+    nb.cells.append(nbformat.v4.new_code_cell(probe))
+    env_before = os.environ.get("BG_PROGNOSIS_SMALL")
+    os.environ["BG_PROGNOSIS_SMALL"] = "1"
+    try:
+        nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
+                                resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
+    finally:
+        if env_before is None:
+            os.environ.pop("BG_PROGNOSIS_SMALL", None)
+        else:
+            os.environ["BG_PROGNOSIS_SMALL"] = env_before
+    streams = {"stdout": [], "stderr": []}
+    for cell in nb.cells:
+        for out in cell.get("outputs", ()):
+            if out.get("output_type") == "stream":
+                streams[out["name"]].append(out["text"])
+    probe_lines = [line for line in "".join(streams["stdout"]).splitlines()
+                   if line.startswith("@@PROBE@@")]
+    assert len(probe_lines) == 1, "the probe cell printed nothing"
+    data = json.loads(probe_lines[0].removeprefix("@@PROBE@@"))
+    data["stderr"] = "".join(streams["stderr"])
+    data["images"] = sum(1 for c in nb.cells for o in c.get("outputs", ())
+                         if "image/png" in o.get("data", {}))
+    return data
+
+
+@pytest.fixture(scope="module")
+def dissertation() -> dict:
+    """Run the dissertation notebook once (small parameters) and return its probe output."""
+    return _execute(DISSERTATION, _DISSERTATION_PROBE)
+
+
+def test_dissertation_runs_small_without_warnings(dissertation):
+    assert dissertation["small"] is True
+    assert dissertation["stderr"] == "", dissertation["stderr"]
+    assert dissertation["images"] >= 2  # bond graph, figures 5.1-5.6
+
+
+def test_dissertation_transient_settles_in_tens_of_seconds(dissertation):
+    rows = {r["figure"].split()[0]: r for r in dissertation["settling"]}
+    # the source: 46.02 s (shaft), 69.04 s (bogie), 70.12 s (wheel)
+    assert 40.0 < rows["5.1"]["rebuild: settled at, s"] < 50.0
+    assert 5.0 < rows["5.3"]["rebuild: settled at, s"] < 20.0
+    assert 40.0 < rows["5.4"]["rebuild: settled at, s"] < 55.0
+    # the printed equations start the torque upwards; the source's figure starts it negative
+    assert rows["5.2"]["rebuild: first swing"] == "positive"
+
+
+def test_dissertation_added_sensors_split_the_classes(dissertation):
+    assert ["core", "stator"] in dissertation["classes7"]
+    assert ["bearing", "gearbox", "wheel"] in dissertation["classes7"]
+    assert ["stator"] in dissertation["classes9"] and ["rotor"] in dissertation["classes9"]
+    assert ["wheel"] in dissertation["classes9"]
+
+
+def test_dissertation_network_gives_probabilities_and_paths(dissertation):
+    assert len(dissertation["residuals"]) == 7
+    for row in dissertation["posteriors"]:
+        for key, val in row.items():
+            if key.startswith("P("):
+                assert _nan(val) or 0.0 <= val <= 1.0, (row["fault"], key, val)
+    for p in dissertation["paths"]:
+        assert p["path"].split(" -> ")[-1] in dissertation["residuals"]
+        assert 0.0 <= p["probability"] <= 1.0

@@ -35,7 +35,6 @@ import pytest
 import sympy
 
 from bg_core.arr import derive_arrs
-from bg_core.batch import compile_batch, simulate_batch
 from bg_core.causality import assign_causality
 from bg_core.equations import derive_state_equations
 from bg_core.fsm import fault_signature_matrix
@@ -93,14 +92,21 @@ def component_classes(arrs, components: dict[str, list[str]]) -> list[list[str]]
 
 
 def exact_residuals(model: Path, times=(3.0, 7.0, 15.0, 30.0)) -> dict[str, tuple[float, float]]:
-    """Each ARR on a fault-free trajectory: (largest |residual|, largest |term|).
+    """Each ARR on the fault-free power-on trajectory: (largest |residual|, largest |term|).
 
-    Measured signals are the outputs ``y = C x + d``; ``D^k`` of a signal expression
-    ``g = w.x + c`` is ``w A^(k-1) (A x + b)``; observer states are the model's states.
+    The model is linear, ``dx/dt = A x + b`` from ``x(0) = 0``.  A measured signal is an
+    output ``y = C x + d``; ``D^k`` of a signal expression ``g = w.x + c`` is
+    ``w A^(k-1) (A x + b)``; ``Int(g)`` is carried as an extra state ``dz/dt = w.x + c``,
+    ``z(0) = 0``; observer states are the model's states.  The trajectory is the matrix
+    exponential of the augmented system, so no step of the check is numerical
+    integration or differentiation.
     """
+    from scipy.linalg import expm
+
     bg = load_model(model)
     eqs = derive_state_equations(bg, assign_causality(bg))
     xs = list(eqs.states)
+    n = len(xs)
     pvals = {sympy.Symbol(p.name): v for p, v in zip(eqs.params, eqs.param_values)}
     pvals |= {u: sympy.sympify(e).subs(pvals) for u, e in zip(eqs.inputs, eqs.input_exprs)}
     f = eqs.rhs.subs(pvals)
@@ -110,43 +116,64 @@ def exact_residuals(model: Path, times=(3.0, 7.0, 15.0, 30.0)) -> dict[str, tupl
     arrs = derive_arrs(bg)
     ev = compile_residuals(arrs)
     known = {sympy.Symbol(k): v for k, v in ev.values.items()}
-    known |= {sympy.Symbol(k): e.subs(known) for k, e in ev.input_exprs.items()}
+    known |= {sympy.Symbol(k): sympy.sympify(e).subs(known) for k, e in ev.input_exprs.items()}
+    known |= {sympy.Symbol(k): 0 for k in ev.initial}
     by_name = {x.name: x for x in xs}
-    k = compile_batch(eqs)
-    r = simulate_batch(k, np.asarray(eqs.param_values, float)[None, :], max(times),
-                       t_eval=np.asarray(times), method="rodas4", rtol=1e-11, atol=1e-13)
-    X = np.asarray(r.x[0], dtype=float)                       # (n_times, n_states)
-    to_states = {sympy.Symbol(n): e for n, e in outs.items()}
-    to_states |= {sympy.Symbol(n): by_name[n] for n in by_name}
+    to_states = {sympy.Symbol(k): e for k, e in outs.items()}
+    to_states |= {sympy.Symbol(k): by_name[k] for k in by_name}
 
     def linear(g: sympy.Expr) -> tuple[np.ndarray, float]:
         fn = sympy.lambdify(xs, g, "numpy")
-        c = float(fn(*np.zeros(len(xs))))
-        w = np.array([float(fn(*row)) - c for row in np.eye(len(xs))])
+        c = float(fn(*np.zeros(n)))
+        w = np.array([float(fn(*row)) - c for row in np.eye(n)])
         return w, c
 
-    result = {}
+    prepared = []
+    integrands: list[tuple[np.ndarray, float]] = []
     for arr in arrs:
         expr = arr.expr.subs(known)
-        assert not expr.has(Int), f"{arr.name}: integral of a signal"
+        ints = sorted(expr.atoms(Int), key=sympy.count_ops)
+        ihold = [sympy.Symbol(f"_i{len(integrands) + k}") for k in range(len(ints))]
+        for atom in ints:
+            assert not atom.has(D), f"{arr.name}: derivative inside an integral"
+            integrands.append(linear(atom.args[0].subs(to_states)))
+        expr = expr.subs(dict(zip(ints, ihold)), simultaneous=True)
         atoms = sorted(expr.atoms(D), key=lambda a: -sympy.count_ops(a))
-        holders, values = [], []
-        for n, atom in enumerate(atoms):
+        dnodes = []
+        for atom in atoms:
             order, g = 0, atom
             while isinstance(g, D):
                 order, g = order + 1, g.args[0]
+            assert not g.free_symbols & set(ihold), f"{arr.name}: derivative of an integral"
             w, _ = linear(g.subs(to_states))
             for _ in range(order - 1):
                 w = w @ A
-            values.append(X @ A.T @ w + w @ b)
-            holders.append(sympy.Symbol(f"_d{n}"))
-        body = expr.subs(dict(zip(atoms, holders)), simultaneous=True).subs(to_states)
-        terms = sympy.Add.make_args(sympy.expand(body)) if len(str(body)) < 20000 \
-            else sympy.Add.make_args(body)
-        fn = sympy.lambdify([*xs, *holders], [body, *terms], "numpy")
-        vals = np.array([[float(v) for v in fn(*X[i], *[d[i] for d in values])]
-                         for i in range(len(X))])
-        result[arr.name] = (float(np.abs(vals[:, 0]).max()), float(np.abs(vals[:, 1:]).max()))
+            dnodes.append(w)
+        dhold = [sympy.Symbol(f"_d{k}") for k in range(len(atoms))]
+        body = expr.subs(dict(zip(atoms, dhold)), simultaneous=True).subs(to_states)
+        terms = sympy.Add.make_args(sympy.expand(body) if sympy.count_ops(body) < 3000 else body)
+        extra = body.free_symbols - set(xs) - set(dhold) - set(ihold)
+        assert not extra, f"{arr.name}: unresolved symbols {sorted(map(str, extra))}"
+        fn = sympy.lambdify([*xs, *ihold, *dhold], [body, *terms], "numpy")
+        prepared.append((arr.name, fn, ihold, dnodes))
+    m = len(integrands)
+    M = np.zeros((n + m + 1, n + m + 1))
+    M[:n, :n], M[:n, -1] = A, b
+    for k, (w, c) in enumerate(integrands):
+        M[n + k, :n], M[n + k, -1] = w, c
+    z0 = np.zeros(n + m + 1)
+    z0[-1] = 1.0
+    Z = np.array([expm(M * tk) @ z0 for tk in times])
+    X, I = Z[:, :n], Z[:, n:n + m]
+    result = {}
+    offset = 0
+    for name, fn, ihold, dnodes in prepared:
+        cols = I[:, offset:offset + len(ihold)]
+        offset += len(ihold)
+        dv = [X @ A.T @ w + w @ b for w in dnodes]
+        vals = np.array([[float(v) for v in fn(*X[i], *cols[i], *[d[i] for d in dv])]
+                         for i in range(len(times))])
+        result[name] = (float(np.abs(vals[:, 0]).max()), float(np.abs(vals[:, 1:]).max()))
     return result
 
 
