@@ -113,6 +113,18 @@ def exact_residuals(model: Path, times=(3.0, 7.0, 15.0, 30.0)) -> dict[str, tupl
     A = np.array(f.jacobian(xs).evalf(), dtype=float)
     b = np.array(f.subs({x: 0 for x in xs}).evalf(), dtype=float).ravel()
     outs = dict(zip(eqs.outputs, eqs.out.subs(pvals)))
+    # Derivatives act on the slow subspace: the winding modes (|lambda| > 1e3 1/s) have
+    # died out (exp(-8e4 t)) long before the first sample, and A^k would amplify the
+    # rounding left in them by up to (3e5)^k.  P_f = sum v u^T over those simple
+    # eigenvalues (right and left eigenvectors, u.v = 1).
+    lam, V = np.linalg.eig(A)
+    lam_l, U = np.linalg.eig(A.T)
+    Pf = np.zeros_like(A)
+    for i in np.flatnonzero(np.abs(lam) > 1e3):
+        j = int(np.argmin(np.abs(lam_l - lam[i])))
+        v, u = V[:, i], U[:, j]
+        Pf += np.real(np.outer(v, u) / (u @ v))
+    As, bs = A - Pf @ A, b - Pf @ b
     arrs = derive_arrs(bg)
     ev = compile_residuals(arrs)
     known = {sympy.Symbol(k): v for k, v in ev.values.items()}
@@ -122,58 +134,56 @@ def exact_residuals(model: Path, times=(3.0, 7.0, 15.0, 30.0)) -> dict[str, tupl
     to_states = {sympy.Symbol(k): e for k, e in outs.items()}
     to_states |= {sympy.Symbol(k): by_name[k] for k in by_name}
 
-    def linear(g: sympy.Expr) -> tuple[np.ndarray, float]:
-        fn = sympy.lambdify(xs, g, "numpy")
-        c = float(fn(*np.zeros(n)))
-        w = np.array([float(fn(*row)) - c for row in np.eye(n)])
+    def linear(g: sympy.Expr, over: list[sympy.Symbol]) -> tuple[np.ndarray, float]:
+        fn = sympy.lambdify(over, g, "numpy")
+        c = float(fn(*np.zeros(len(over))))
+        w = np.array([float(fn(*row)) - c for row in np.eye(len(over))])
         return w, c
 
     prepared = []
+    zsyms: list[sympy.Symbol] = []          # integral states, innermost first
     integrands: list[tuple[np.ndarray, float]] = []
     for arr in arrs:
         expr = arr.expr.subs(known)
-        ints = sorted(expr.atoms(Int), key=sympy.count_ops)
-        ihold = [sympy.Symbol(f"_i{len(integrands) + k}") for k in range(len(ints))]
-        for atom in ints:
-            assert not atom.has(D), f"{arr.name}: derivative inside an integral"
-            integrands.append(linear(atom.args[0].subs(to_states)))
-        expr = expr.subs(dict(zip(ints, ihold)), simultaneous=True)
-        atoms = sorted(expr.atoms(D), key=lambda a: -sympy.count_ops(a))
-        dnodes = []
-        for atom in atoms:
+        exact = {}
+        for atom in expr.atoms(D):
             order, g = 0, atom
             while isinstance(g, D):
                 order, g = order + 1, g.args[0]
-            assert not g.free_symbols & set(ihold), f"{arr.name}: derivative of an integral"
-            w, _ = linear(g.subs(to_states))
+            assert not g.has(Int), f"{arr.name}: derivative of an integral"
+            w, _ = linear(g.subs(to_states), xs)
             for _ in range(order - 1):
-                w = w @ A
-            dnodes.append(w)
-        dhold = [sympy.Symbol(f"_d{k}") for k in range(len(atoms))]
-        body = expr.subs(dict(zip(atoms, dhold)), simultaneous=True).subs(to_states)
-        terms = sympy.Add.make_args(sympy.expand(body) if sympy.count_ops(body) < 3000 else body)
-        extra = body.free_symbols - set(xs) - set(dhold) - set(ihold)
+                w = w @ As
+            wa = w @ As
+            exact[atom] = sum(float(v) * x for v, x in zip(wa, xs) if v) + float(w @ bs)
+        expr = expr.xreplace(exact).subs(to_states)
+        while expr.has(Int):
+            inner = [a for a in expr.atoms(Int) if not a.args[0].has(Int)]
+            for atom in sorted(inner, key=sympy.count_ops):
+                z = sympy.Symbol(f"_z{len(zsyms)}")
+                integrands.append(linear(atom.args[0], [*xs, *zsyms]))
+                zsyms.append(z)
+                expr = expr.xreplace({atom: z})
+        extra = expr.free_symbols - set(xs) - set(zsyms)
         assert not extra, f"{arr.name}: unresolved symbols {sorted(map(str, extra))}"
-        fn = sympy.lambdify([*xs, *ihold, *dhold], [body, *terms], "numpy")
-        prepared.append((arr.name, fn, ihold, dnodes))
+        prepared.append((arr.name, expr))
     m = len(integrands)
     M = np.zeros((n + m + 1, n + m + 1))
     M[:n, :n], M[:n, -1] = A, b
     for k, (w, c) in enumerate(integrands):
-        M[n + k, :n], M[n + k, -1] = w, c
+        M[n + k, :n + len(w) - n] = w
+        M[n + k, -1] = c
     z0 = np.zeros(n + m + 1)
     z0[-1] = 1.0
     Z = np.array([expm(M * tk) @ z0 for tk in times])
     X, I = Z[:, :n], Z[:, n:n + m]
     result = {}
-    offset = 0
-    for name, fn, ihold, dnodes in prepared:
-        cols = I[:, offset:offset + len(ihold)]
-        offset += len(ihold)
-        dv = [X @ A.T @ w + w @ b for w in dnodes]
-        vals = np.array([[float(v) for v in fn(*X[i], *cols[i], *[d[i] for d in dv])]
-                         for i in range(len(times))])
-        result[name] = (float(np.abs(vals[:, 0]).max()), float(np.abs(vals[:, 1:]).max()))
+    V = np.hstack([X, I])
+    for name, body in prepared:
+        # the relation is affine in the states: r = w.v + c; its terms are the w_k v_k
+        w, c = linear(body, [*xs, *zsyms])
+        r = V @ w + c
+        result[name] = (float(np.abs(r).max()), float(np.abs(V * w).max()))
     return result
 
 
@@ -223,8 +233,8 @@ def test_fault_free_residuals_vanish(model):
     res = exact_residuals(model)
     assert len(res) == (7 if model == BASE else 9)
     for name, (r, scale) in res.items():
-        assert scale > 0, name
-        assert r <= 1e-6 * scale, f"{name}: |r| = {r:.3g}, largest term {scale:.3g}"
+        # the supply checks vanish identically (De1 - SE1 with De1 = SE1)
+        assert r == 0.0 or r <= 1e-6 * scale, f"{name}: |r| = {r:.3g}, largest term {scale:.3g}"
 
 
 @pytest.mark.slow
