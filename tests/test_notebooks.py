@@ -1,8 +1,8 @@
 """Execute the notebooks with small parameters and check what they conclude.
 
-``notebooks/propagation_study.ipynb`` and ``notebooks/dissertation.ipynb`` are each run in a fresh kernel (nbclient, the kernel of
-ipykernel that the ``test`` extra installs) with ``BG_PROGNOSIS_SMALL=1``.  A probe cell
-appended to the in-memory copy prints the study's key tables as JSON, so the test checks
+``notebooks/propagation_study.ipynb`` and ``notebooks/dissertation.ipynb`` are each run in
+a fresh kernel (nbclient, the kernel of ipykernel that the ``test`` extra installs) with
+``BG_PROGNOSIS_SMALL=1``.  A probe cell appended to the in-memory copy prints the study's key tables as JSON, so the test checks
 numbers the notebook computed, not its text: every cell ran without error or warning
 output, the time-to-alarm table has one row per fault and severity, and the wheel radius
 loss is seen by the residuals its fault-signature row marks and not by the electrical
