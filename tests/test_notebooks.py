@@ -2,14 +2,14 @@
 
 ``notebooks/propagation_study.ipynb`` and ``notebooks/dissertation.ipynb`` are each run in
 a fresh kernel (nbclient, the kernel of ipykernel that the ``test`` extra installs) with
-``BG_PROGNOSIS_SMALL=1``.  A probe cell appended to the in-memory copy prints the study's key tables as JSON, so the test checks
-numbers the notebook computed, not its text: every cell ran without error or warning
-output, the time-to-alarm table has one row per fault and severity, and the wheel radius
-loss is seen by the residuals its fault-signature row marks and not by the electrical
-relations that cannot contain the wheel radius.  For the dissertation notebook: the
-settling times and signs of the power-on transient, the isolability classes with the seven
-sensors of the source and with the two added ones, and component probabilities and paths
-from the network learned on its small campaign.
+``BG_PROGNOSIS_SMALL=1``. A probe cell appended to the in-memory copy prints the study's
+key tables as JSON, so the test checks numbers the notebook computed, not its text: every
+cell ran without error or warning output, the time-to-alarm table has one row per fault
+and severity, and the wheel radius loss is seen by the residuals its fault-signature row
+marks and not by the electrical relations that cannot contain the wheel radius. For the
+dissertation notebook: the settling times and signs of the power-on transient, the
+isolability classes with the seven sensors of the source and with the two added ones, and
+component probabilities and paths from the network learned on its small campaign.
 """
 
 from __future__ import annotations
