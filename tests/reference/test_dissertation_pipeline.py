@@ -15,8 +15,8 @@ and the axle torque.  These tests check that
 * every evaluated ARR is zero on fault-free noise-free trajectories to within 1e-6 of
   its largest term.  The time derivatives of the measured signals are taken exactly
   (the model is linear with constant coefficients: ``dy/dt = C (A x + b)``), so the
-  check is of the relations, not of a numerical differentiator.  The bogie relation,
-  with fourth derivatives, does not pass this check (an expected failure, see the test).
+  check is of the relations, not of a numerical differentiator (the bogie relation
+  included, with its fourth derivatives).
 
 The table 5.1 windings (200 turns, a 0.3 ohm core resistance in conductance causality,
 1 H winding inertances) give eigenvalues down to -3.2e5 1/s, so the campaigns need an
@@ -92,8 +92,13 @@ def component_classes(arrs, components: dict[str, list[str]]) -> list[list[str]]
     return sorted(sorted(g) for g in groups.values())
 
 
-def exact_residuals(model: Path, times=(3.0, 7.0, 15.0, 30.0)) -> dict[str, tuple[float, float]]:
+def exact_residuals(model: Path, times=(3.0, 7.0, 15.0, 30.0)
+                    ) -> dict[str, tuple[float, float]]:
     """Each ARR on the fault-free power-on trajectory: (largest |residual|, largest |term|).
+
+    A term is a product ``w_k v_k`` of the relation written as ``w.v + c`` in the states
+    and integrals ``v``, or a reading of one of the relation's sensors (a relation such
+    as ``De7 - T_axle/TF`` cancels symbolically, leaving only rounding in ``w``).
 
     The model is linear, ``dx/dt = A x + b`` from ``x(0) = 0``.  A measured signal is an
     output ``y = C x + d``; ``D^k`` of a signal expression ``g = w.x + c`` is
@@ -170,7 +175,7 @@ def exact_residuals(model: Path, times=(3.0, 7.0, 15.0, 30.0)) -> dict[str, tupl
                 expr = expr.xreplace({atom: z})
         extra = expr.free_symbols - set(xs) - set(zsyms)
         assert not extra, f"{arr.name}: unresolved symbols {sorted(map(str, extra))}"
-        prepared.append((arr.name, expr))
+        prepared.append((arr.name, expr, arr.sensors))
     m = len(integrands)
     M = np.zeros((n + m + 1, n + m + 1))
     M[:n, :n], M[:n, -1] = A, b
@@ -183,11 +188,15 @@ def exact_residuals(model: Path, times=(3.0, 7.0, 15.0, 30.0)) -> dict[str, tupl
     X, Zint = Z[:, :n], Z[:, n:n + m]
     result = {}
     V = np.hstack([X, Zint])
-    for name, body in prepared:
+    for name, body, sensors in prepared:
         # the relation is affine in the states: r = w.v + c; its terms are the w_k v_k
         w, c = linear(body, [*xs, *zsyms])
         r = V @ w + c
-        result[name] = (float(np.abs(r).max()), float(np.abs(V * w).max()))
+        reading = 0.0
+        for sname in sensors:
+            ws, cs = linear(outs[sname], xs)
+            reading = max(reading, float(np.abs(X @ ws + cs).max()))
+        result[name] = (float(np.abs(r).max()), max(float(np.abs(V * w).max()), reading))
     return result
 
 
@@ -236,15 +245,9 @@ def test_added_sensors_split_stator_from_rotor_and_wheel_from_gearbox():
 def test_fault_free_residuals_vanish(model):
     res = exact_residuals(model)
     assert len(res) == (7 if model == BASE else 9)
-    bogie = res.pop("ARR_BOGIE11.C3")
     for name, (r, scale) in res.items():
-        # the supply checks vanish identically (De1 - SE1 with De1 = SE1)
-        assert r == 0.0 or r <= 1e-6 * scale, f"{name}: |r| = {r:.3g}, largest term {scale:.3g}"
-    if not bogie[0] <= 1e-6 * bogie[1]:
-        pytest.xfail(f"ARR_BOGIE11.C3 (fourth derivatives): |r| = {bogie[0]:.3g} against a "
-                     f"largest term of {bogie[1]:.3g}; not resolved whether the check's "
-                     "conditioning (A^4 on a trajectory with 3e5 1/s winding modes) or the "
-                     "relation is at fault")
+        assert scale > 0, name
+        assert r <= 1e-6 * scale, f"{name}: |r| = {r:.3g}, largest term {scale:.3g}"
 
 
 @pytest.mark.slow
