@@ -1,103 +1,164 @@
-"""Campaign directories on disk: atomic files, Parquet parts, the run lock.
+"""Campaign directories on disk: the spec file, the Parquet parts, the run lock.
 
-The storage half of :mod:`prognosis.campaign`: every file is written to a hidden
-temporary name in the campaign directory and renamed into place (``os.replace``, with
-the directory fsynced where the platform allows), so a killed run never leaves half a
-file; a lock file (process id and host) keeps two runs out of one directory, and a stale
-lock of a dead process is taken over.  The layout is described in
-:mod:`prognosis.campaign`.
+The storage half of :mod:`prognosis.campaign` (whose docstring shows the layout).  Every
+file is written to a hidden temporary name and renamed into place
+(:func:`bg_core.fileio.atomic_write`), so a killed run never leaves half a file.  The
+parts live in their own folder, ``parts/``, and share one schema, so that pandas,
+pyarrow or DuckDB read that folder as one dataset.  A :class:`CampaignLock` keeps two
+runs out of one directory: an ``fcntl.flock`` on a lock file held open for the whole
+run, which the operating system releases when its holder dies.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
 import socket
-import uuid
+import time
 from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from bg_core.fileio import atomic_write, atomic_write_text
 from prognosis.exceptions import CampaignError
 
-__all__: list[str] = []
+try:  # POSIX
+    import fcntl
+except ImportError:  # pragma: no cover - Windows
+    fcntl = None  # type: ignore[assignment]
+
+__all__ = [
+    "SPEC_FORMAT",
+    "SPEC_VERSION",
+    "SPEC_FILE",
+    "PARTS_DIR",
+    "LOCK_FILE",
+    "CampaignLock",
+    "part_path",
+    "part_number",
+    "part_files",
+    "read_spec_file",
+    "prepare_directory",
+    "read_parts",
+    "write_part",
+    "PartSchema",
+]
 
 logger = logging.getLogger("prognosis.campaign")
 
+#: ``format`` entry of ``campaign.json`` (and of a campaign spec).
 SPEC_FORMAT = "bg-prognosis campaign"
+#: ``format_version`` entry of ``campaign.json``.
 SPEC_VERSION = 1
-_SPEC_FILE = "campaign.json"
-_LOCK_FILE = ".campaign.lock"
+#: The spec file of a campaign directory.
+SPEC_FILE = "campaign.json"
+#: The folder of a campaign directory that holds the Parquet parts.
+PARTS_DIR = "parts"
+#: The lock file of a campaign directory (present while a run holds it).
+LOCK_FILE = ".campaign.lock"
 _PART_GLOB = "part-*.parquet"
-_TMP_PREFIX = ".tmp-"
+_LEGACY_TMP_PREFIX = ".tmp-"
 
 
-def _fsync_dir(directory: Path) -> None:
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:  # platforms that cannot open directories (Windows)
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+def part_path(out: Path, number: int) -> Path:
+    """The file of part ``number`` of the campaign directory ``out``.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The campaign directory.
+    number : int
+        The part number.
+
+    Returns
+    -------
+    pathlib.Path
+        ``out / "parts" / "part-NNNNN.parquet"``.
+
+    Examples
+    --------
+    >>> part_path(Path("c"), 7).as_posix()
+    'c/parts/part-00007.parquet'
+    """
+    return out / PARTS_DIR / f"part-{number:05d}.parquet"
 
 
-def _tmp_path(final: Path) -> Path:
-    return final.with_name(f"{_TMP_PREFIX}{final.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}")
+def part_number(path: Path) -> int:
+    """The number of a part file.
 
+    Parameters
+    ----------
+    path : pathlib.Path
+        A file named ``part-NNNNN.parquet``.
 
-def _replace_into(tmp: Path, final: Path, *, durable_rename: bool) -> None:
-    # The data reach the disk before the rename, so even a power cut cannot leave a
-    # renamed but empty file.  A part's rename is not fsynced (it costs as much again per
-    # chunk): after a power cut the part may be missing, and resuming recomputes it.
-    with open(tmp, "rb") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, final)
-    if durable_rename:
-        _fsync_dir(final.parent)
+    Returns
+    -------
+    int
+        ``NNNNN``.
 
+    Raises
+    ------
+    ValueError
+        If the name holds no number.
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = _tmp_path(path)
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        _replace_into(tmp, path, durable_rename=True)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _write_part(path: Path, table: pa.Table) -> None:
-    tmp = _tmp_path(path)
-    try:
-        pq.write_table(table, tmp)
-        _replace_into(tmp, path, durable_rename=False)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _part_number(path: Path) -> int:
+    Examples
+    --------
+    >>> part_number(Path("parts/part-00012.parquet"))
+    12
+    """
     return int(path.name[len("part-") : -len(".parquet")])
 
 
-def _part_files(out: Path) -> list[Path]:
+def part_files(out: Path) -> list[Path]:
+    """The finished parts of a campaign directory, in part-number order.
+
+    Parts of the first layout (beside ``campaign.json`` rather than in ``parts/``) are
+    listed too, so that such a directory still reads; a run moves them into ``parts/``.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The campaign directory.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The part files (temporary files of interrupted writes are not listed).
+    """
     parts = []
-    for p in out.glob(_PART_GLOB):
-        try:
-            _part_number(p)
-        except ValueError:
-            continue
-        parts.append(p)
-    return sorted(parts, key=_part_number)
+    for folder in (out / PARTS_DIR, out):
+        for p in folder.glob(_PART_GLOB):
+            try:
+                part_number(p)
+            except ValueError:
+                continue
+            parts.append(p)
+    return sorted(parts, key=lambda p: (part_number(p), p.parent != out / PARTS_DIR))
 
 
-def _read_spec_file(out: Path) -> dict[str, Any]:
-    path = out / _SPEC_FILE
+def read_spec_file(out: Path) -> dict[str, Any]:
+    """Read and check the ``campaign.json`` of a campaign directory.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The campaign directory.
+
+    Returns
+    -------
+    dict
+        Its content: ``format``, ``format_version``, ``spec``, ``evaluator``, ...
+
+    Raises
+    ------
+    CampaignError
+        If the file is missing, is not JSON, or is not a campaign file.
+    """
+    path = out / SPEC_FILE
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError as err:
@@ -134,69 +195,134 @@ def _short(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-class _Lock:
-    """An exclusive lock file in the campaign directory (stale locks are taken over)."""
+class CampaignLock:
+    """The exclusive right to write a campaign directory, for as long as the block runs.
+
+    An ``fcntl.flock`` on ``out/.campaign.lock``, held through a file descriptor kept
+    open until the block ends.  The operating system releases it when the holder exits
+    or is killed, so a lock is stale exactly when no live process holds it, whatever
+    the file says; the holder writes its process id and host into the file after taking
+    the lock, for the message of a run that finds it taken.  The file is removed when
+    the block ends; a taker checks that the file it locked is still the one at the path
+    (and tries again otherwise), so that removal never lets two runs in.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The campaign directory (must exist).
+
+    Raises
+    ------
+    CampaignError
+        On entering, if another live process holds the lock:
+        ``"campaign DIR is being written by pid N on HOST"``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d, CampaignLock(Path(d)) as lock:
+    ...     lock.held
+    True
+    """
 
     def __init__(self, out: Path) -> None:
-        self.path = out / _LOCK_FILE
+        self.out = out
+        self.path = out / LOCK_FILE
         self.held = False
+        self._fd: int | None = None
 
-    def __enter__(self) -> _Lock:
-        me: dict[str, Any] = {"pid": os.getpid(), "host": socket.gethostname()}
-        for _attempt in range(2):
+    def __enter__(self) -> CampaignLock:
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                try:
-                    other = json.loads(self.path.read_text(encoding="utf-8"))
-                    pid, host = int(other["pid"]), str(other["host"])
-                except (OSError, ValueError, KeyError, TypeError):
-                    pid, host = -1, me["host"]  # unreadable: a writer died mid-write
-                if host != me["host"] or _alive(pid):
-                    raise CampaignError(
-                        f"{self.path}: campaign directory in use by process {pid} on {host}; "
-                        f"wait for it, or delete the lock file if that process is gone"
-                    ) from None
-                logger.info("%s: taking over the stale lock of process %d", self.path, pid)
-                self.path.unlink(missing_ok=True)
+                _lock_fd(fd)
+            except BlockingIOError:
+                holder = _holder(fd)
+                os.close(fd)
+                raise CampaignError(
+                    f"campaign {self.out} is being written by {holder}; wait for it to end "
+                    f"or stop it"
+                ) from None
+            except BaseException:
+                os.close(fd)
+                raise
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if not same:  # the previous holder removed the file as we opened it: again
+                os.close(fd)
                 continue
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                json.dump(me, fh)
-            self.held = True
+            me = json.dumps({"pid": os.getpid(), "host": socket.gethostname()}).encode()
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, me, 0)
+            self._fd, self.held = fd, True
             return self
-        raise CampaignError(f"{self.path}: could not take the campaign lock")
 
     def __exit__(self, *exc: object) -> None:
-        if self.held:
-            self.path.unlink(missing_ok=True)
-            self.held = False
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                self.path.unlink()  # while still holding the lock (see the class docstring)
+            os.close(self._fd)
+            self._fd, self.held = None, False
 
 
-def _alive(pid: int) -> bool:
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    except OSError:
-        return False
-    return True
+def _lock_fd(fd: int) -> None:
+    """Take the exclusive lock on ``fd`` or raise BlockingIOError at once."""
+    if fcntl is not None:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return
+    import msvcrt  # pragma: no cover - Windows
+
+    try:  # pragma: no cover
+        msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+    except OSError as err:  # pragma: no cover
+        raise BlockingIOError(str(err)) from err
 
 
-def _prepare_directory(out: Path, record: dict[str, Any], *, overwrite: bool) -> None:
-    """Make ``out`` hold ``record``'s campaign; called with the lock held."""
-    for tmp in out.glob(f"{_TMP_PREFIX}*"):
-        logger.info("%s: removing a temporary file left by an interrupted run", tmp)
-        tmp.unlink(missing_ok=True)
-    spec_path = out / _SPEC_FILE
+def _holder(fd: int) -> str:
+    """'pid N on HOST' from a held lock file (the holder may still be writing it)."""
+    for _attempt in range(20):
+        try:
+            data = json.loads(os.pread(fd, 4096, 0).decode("utf-8"))
+            return f"pid {int(data['pid'])} on {data['host']}"
+        except (OSError, ValueError, KeyError, TypeError):
+            time.sleep(0.01)
+    return "another process"
+
+
+def prepare_directory(out: Path, record: dict[str, Any], *, overwrite: bool) -> None:
+    """Make ``out`` hold ``record``'s campaign, to be resumed or started.
+
+    Called with the :class:`CampaignLock` held.  Removes temporary files of
+    interrupted writes, moves parts of the first layout into ``parts/``, and writes
+    ``campaign.json`` for a new campaign (after deleting the parts of a different one
+    when ``overwrite``).
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The campaign directory.
+    record : dict
+        The content of ``campaign.json``.
+    overwrite : bool
+        Replace a different campaign.
+
+    Raises
+    ------
+    CampaignError
+        If ``out`` holds a different campaign (without ``overwrite``), or files that are
+        not a campaign's.
+    """
+    parts_dir = out / PARTS_DIR
+    for folder in (out, parts_dir):
+        for tmp in [*folder.glob(f"{_LEGACY_TMP_PREFIX}*"), *folder.glob(".*.tmp")]:
+            logger.info("%s: removing a temporary file left by an interrupted run", tmp)
+            tmp.unlink(missing_ok=True)
+    spec_path = out / SPEC_FILE
     if spec_path.exists():
-        old = _read_spec_file(out)
+        old = read_spec_file(out)
         same = old.get("spec") == record["spec"] and old.get("evaluator") == record["evaluator"]
-        if same:  # the same campaign: resume it (overwrite only replaces a different one)
-            return
         if not same and not overwrite:
             keys, there, here = _first_difference(
                 {"spec": old.get("spec"), "evaluator": old.get("evaluator", {})},
@@ -208,35 +334,76 @@ def _prepare_directory(out: Path, record: dict[str, Any], *, overwrite: bool) ->
                 f"use another out_dir or overwrite=True"
             )
     else:
-        ours = {_LOCK_FILE, *(p.name for p in _part_files(out))}
+        same = False
+        ours = {LOCK_FILE, PARTS_DIR, *(p.name for p in part_files(out))}
         foreign = sorted(p.name for p in out.iterdir() if p.name not in ours)
+        if parts_dir.is_dir():
+            foreign += sorted(f"{PARTS_DIR}/{p.name}" for p in parts_dir.iterdir()
+                              if p not in part_files(out))
         if foreign:
             raise CampaignError(
-                f"{out}: directory holds {foreign[0]!r} but no {_SPEC_FILE}; expected a new or "
+                f"{out}: directory holds {foreign[0]!r} but no {SPEC_FILE}; expected a new or "
                 f"empty directory, or a campaign directory"
             )
-        if _part_files(out) and not overwrite:
+        if part_files(out) and not overwrite:
             raise CampaignError(
-                f"{out}: directory holds Parquet parts but no {_SPEC_FILE}; use overwrite=True "
+                f"{out}: directory holds Parquet parts but no {SPEC_FILE}; use overwrite=True "
                 f"to discard them"
             )
-    for part in _part_files(out):
+    if same:  # the same campaign: resume it (overwrite only replaces a different one)
+        _move_legacy_parts(out)
+        return
+    for part in part_files(out):
         logger.info("%s: removed (overwrite=True)", part)
         part.unlink()
-    _atomic_write_text(spec_path, json.dumps(record, sort_keys=True, indent=2, allow_nan=False))
+    parts_dir.mkdir(exist_ok=True)
+    atomic_write_text(spec_path, json.dumps(record, sort_keys=True, indent=2, allow_nan=False),
+                      durable=True)
 
 
-def _read_parts(
+def _move_legacy_parts(out: Path) -> None:
+    """Move parts of the first layout (beside ``campaign.json``) into ``parts/``."""
+    parts_dir = out / PARTS_DIR
+    parts_dir.mkdir(exist_ok=True)
+    for part in out.glob(_PART_GLOB):
+        target = parts_dir / part.name
+        if target.exists():
+            raise CampaignError(
+                f"{part}: also stored as {PARTS_DIR}/{part.name}; remove one of them"
+            )
+        logger.info("%s: moved into %s/ (the campaign directory layout)", part, PARTS_DIR)
+        os.replace(part, target)
+
+
+def read_parts(
     out: Path, n_scenarios: int, *, columns: list[str] | None = None
 ) -> tuple[list[pa.Table], dict[int, Path]]:
     """Read the finished parts; map each stored scenario id to its part.
 
-    Raises CampaignError on an unreadable part, a duplicated id or an id outside the
-    campaign.
+    Parameters
+    ----------
+    out : pathlib.Path
+        The campaign directory.
+    n_scenarios : int
+        Scenarios in the campaign (ids ``0 .. n_scenarios - 1``).
+    columns : list of str or None
+        Read only these columns.
+
+    Returns
+    -------
+    tables : list of pyarrow.Table
+        One per part, in part order.
+    owner : dict of int to pathlib.Path
+        The part holding each stored scenario id.
+
+    Raises
+    ------
+    CampaignError
+        On an unreadable part, a duplicated id or an id outside the campaign.
     """
     tables: list[pa.Table] = []
     owner: dict[int, Path] = {}
-    for part in _part_files(out):
+    for part in part_files(out):
         try:
             table = pq.read_table(part, columns=columns)
             ids = table.column("scenario_id").to_pylist()
@@ -252,3 +419,111 @@ def _read_parts(
             owner[i] = part
         tables.append(table)
     return tables, owner
+
+
+def write_part(path: Path, table: pa.Table) -> None:
+    """Write one part atomically, its data on disk before the rename.
+
+    The rename itself is not fsynced (that would cost as much again per chunk): after a
+    power cut the part may be missing, and resuming recomputes it, but it is never
+    present and empty.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The part file.
+    table : pyarrow.Table
+        Its rows.
+    """
+    with atomic_write(path, "wb") as fh:
+        pq.write_table(table, fh)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+class PartSchema:
+    """The one schema every part of a campaign directory is written with.
+
+    Parts are conformed to it (missing columns added as nulls, types widened where Arrow
+    can), so that a dataset reader that takes the schema from any one part sees every
+    column: a failed chunk holds only the label and status columns, a chunk whose
+    evaluator returned an all-missing column holds it with Arrow's null type.  When a new
+    part brings a column or a wider type, the parts already written are rewritten (same
+    rows, more null columns), which happens only while the first chunks come in.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The campaign directory; the schema starts as the union of its parts' schemas,
+        and parts that differ from it are rewritten.
+    """
+
+    def __init__(self, out: Path) -> None:
+        self.out = out
+        self.schema: pa.Schema | None = None
+        schemas = {p: pq.read_schema(p) for p in part_files(out)}
+        if schemas:
+            self.schema = _unify([*schemas.values()])
+            for part, schema in schemas.items():
+                if self.schema is not None and not schema.equals(self.schema):
+                    self._rewrite(part)
+
+    def write(self, path: Path, table: pa.Table) -> None:
+        """Write ``table`` as the part ``path``, conformed to the campaign's schema.
+
+        Parameters
+        ----------
+        path : pathlib.Path
+            The part file.
+        table : pyarrow.Table
+            Its rows.
+        """
+        if self.schema is None:
+            self.schema = _unify([table.schema])
+        elif not table.schema.equals(self.schema):
+            wider = _unify([self.schema, table.schema])
+            if wider is not None and not wider.equals(self.schema):
+                self.schema = wider
+                for part in part_files(self.out):
+                    self._rewrite(part)
+        write_part(path, _conform(table, self.schema))
+
+    def _rewrite(self, part: Path) -> None:
+        assert self.schema is not None
+        table = pq.read_table(part)
+        conformed = _conform(table, self.schema)
+        if conformed is not table:
+            logger.info("%s: rewritten with the campaign's schema", part)
+            write_part(part, conformed)
+
+
+def _unify(schemas: list[pa.Schema]) -> pa.Schema | None:
+    """The union of part schemas, null columns typed by another part; None if they clash."""
+    try:
+        schema = pa.unify_schemas(schemas, promote_options="permissive")
+    except (pa.ArrowException, TypeError, ValueError):
+        return None
+    return schema.remove_metadata()
+
+
+def _conform(table: pa.Table, schema: pa.Schema | None) -> pa.Table:
+    """``table`` with ``schema``'s columns, order and types, if it can be cast."""
+    if schema is None or table.schema.equals(schema):
+        return table
+    n = table.num_rows
+    arrays = []
+    for field in schema:
+        if field.name in table.column_names:
+            column = table.column(field.name)
+            if not column.type.equals(field.type):
+                try:
+                    column = column.cast(field.type)
+                except (pa.ArrowException, TypeError, ValueError):
+                    return table  # evaluator types that do not mix: store as they are
+            arrays.append(column)
+        else:
+            arrays.append(pa.nulls(n, type=field.type))
+    extra = [c for c in table.column_names if c not in schema.names]
+    if extra:
+        return table
+    return pa.table(arrays, schema=schema)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import pickle
+import re
 import signal
 import socket
 import subprocess
@@ -98,7 +99,10 @@ def reference(campaign, tmp_path_factory):
 
 
 def part_names(out: Path) -> list[str]:
-    return sorted(p.name for p in out.iterdir() if p.name.startswith("part-"))
+    parts = out / "parts"
+    if not parts.is_dir():
+        return []
+    return sorted(p.name for p in parts.iterdir() if p.name.startswith("part-"))
 
 
 def assert_same_results(a: pd.DataFrame, b: pd.DataFrame) -> None:
@@ -328,7 +332,8 @@ def test_build_campaign_checks_catalogue_and_tolerances():
 def test_serial_run_layout_and_results(campaign, reference):
     out = reference.out_dir
     assert part_names(out) == [f"part-{i:05d}.parquet" for i in range(6)]  # 28 / 5 -> 6 parts
-    assert sorted(p.name for p in out.iterdir()) == ["campaign.json", *part_names(out)]
+    assert sorted(p.name for p in out.iterdir()) == ["campaign.json", "parts"]
+    assert sorted(p.name for p in (out / "parts").iterdir()) == part_names(out)
     record = json.loads((out / "campaign.json").read_text())
     assert record["spec"] == json.loads(campaign.spec_json())
     assert record["spec"]["seed"] == 11 and record["evaluator"] == {}
@@ -453,8 +458,8 @@ def test_rerun_of_a_finished_campaign_evaluates_nothing(campaign, reference, tmp
 def test_resume_evaluates_only_missing_scenarios_with_any_chunk_size(campaign, reference, tmp_path):
     out = tmp_path / "c"
     run_campaign(campaign, toy_evaluate, out, chunk_size=5, workers=0, progress=False)
-    (out / "part-00001.parquet").unlink()  # scenarios 5..9
-    (out / "part-00003.parquet").unlink()  # scenarios 15..19
+    (out / "parts" / "part-00001.parquet").unlink()  # scenarios 5..9
+    (out / "parts" / "part-00003.parquet").unlink()  # scenarios 15..19
     partial = load_campaign_results(out)
     assert partial.missing == (*range(5, 10), *range(15, 20)) and not partial.complete
     log = tmp_path / "log"
@@ -488,7 +493,7 @@ def test_resume_after_a_worker_process_dies(campaign, reference, tmp_path):
     assert stored.frame["scenario_id"].is_unique
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
     for part in part_names(out):  # every stored part is a whole chunk
-        assert pq.read_table(out / part).num_rows == 3
+        assert pq.read_table(out / "parts" / part).num_rows == 3
     result = run_campaign(campaign, toy_evaluate, out, chunk_size=3, workers=0, progress=False)
     assert_same_results(result.frame, reference.frame)
 
@@ -568,7 +573,7 @@ def test_overwrite_replaces_only_a_different_campaign(campaign, reference, tmp_p
     same campaign: a rerun resumes and evaluates nothing."""
     out = tmp_path / "c"
     run_campaign(campaign, toy_evaluate, out, chunk_size=50, workers=0, progress=False)
-    before = {p.name: p.stat().st_mtime_ns for p in out.glob("part-*.parquet")}
+    before = {p.name: p.stat().st_mtime_ns for p in (out / "parts").glob("part-*.parquet")}
     calls = []
 
     def counting(chunk):
@@ -578,7 +583,8 @@ def test_overwrite_replaces_only_a_different_campaign(campaign, reference, tmp_p
     again = run_campaign(campaign, counting, out, chunk_size=50, workers=0, progress=False,
                          overwrite=True)
     assert calls == [] and again.complete
-    assert {p.name: p.stat().st_mtime_ns for p in out.glob("part-*.parquet")} == before
+    after = {p.name: p.stat().st_mtime_ns for p in (out / "parts").glob("part-*.parquet")}
+    assert after == before and before
     assert_same_results(again.frame, reference.frame)
 
 
@@ -593,7 +599,8 @@ def test_directory_that_is_not_a_campaign(campaign, tmp_path):
 def test_duplicated_or_foreign_rows_are_detected(campaign, tmp_path):
     out = tmp_path / "c"
     run_campaign(campaign, toy_evaluate, out, chunk_size=5, workers=0, progress=False)
-    (out / "part-00009.parquet").write_bytes((out / "part-00002.parquet").read_bytes())
+    parts = out / "parts"
+    (parts / "part-00009.parquet").write_bytes((parts / "part-00002.parquet").read_bytes())
     with pytest.raises(
         CampaignError,
         match=r"part-00009\.parquet: scenario_id 10 is also stored "
@@ -604,22 +611,42 @@ def test_duplicated_or_foreign_rows_are_detected(campaign, tmp_path):
         run_campaign(campaign, toy_evaluate, out, chunk_size=5, workers=0, progress=False)
 
 
+HOLD_LOCK = """
+import sys
+from pathlib import Path
+from prognosis._campaign_store import CampaignLock
+with CampaignLock(Path(sys.argv[1])):
+    print("held", flush=True)
+    sys.stdin.read()
+"""
+
+
 def test_a_live_lock_refuses_a_second_run_and_a_stale_one_is_taken_over(campaign, tmp_path):
+    """The lock is an flock held by a live process; the lock file's content never decides."""
     out = tmp_path / "c"
     out.mkdir()
-    lock = out / ".campaign.lock"
-    lock.write_text(json.dumps({"pid": os.getpid(), "host": socket.gethostname()}))
-    with pytest.raises(CampaignError, match=rf"in use by process {os.getpid()} on "):
-        run_campaign(campaign, toy_evaluate, out, workers=0, progress=False)
-    dead = subprocess.run(
-        [sys.executable, "-c", "import os; print(os.getpid())"],
-        capture_output=True,
-        text=True,
-        check=True,
+    root = Path(__file__).resolve().parents[2]
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD_LOCK, str(out)], stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONPATH=str(root)),
     )
-    lock.write_text(json.dumps({"pid": int(dead.stdout), "host": socket.gethostname()}))
-    assert run_campaign(campaign, toy_evaluate, out, workers=0, progress=False).complete
-    assert not lock.exists()
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(
+            CampaignError,
+            match=rf"^campaign {re.escape(str(out))} is being written by pid {holder.pid} on "
+            rf"{re.escape(socket.gethostname())}; ",
+        ):
+            run_campaign(campaign, toy_evaluate, out, workers=0, progress=False)
+    finally:
+        holder.communicate("")
+    assert not (out / ".campaign.lock").exists()  # the holder removed it on leaving
+    lock = out / ".campaign.lock"
+    # a lock file nobody holds is stale, whatever it says: this live process, or nothing
+    for content in (json.dumps({"pid": os.getpid(), "host": socket.gethostname()}), ""):
+        lock.write_text(content)
+        assert run_campaign(campaign, toy_evaluate, out, workers=0, progress=False).complete
+        assert not lock.exists()
 
 
 @pytest.mark.parametrize(

@@ -63,7 +63,7 @@ def test_dask_with_a_client_records_failures_and_resumes(cluster, campaign, tmp_
     assert (first.frame.loc[:4, "status"] == "failed").all()
     assert first.frame.loc[:4, "message"].str.startswith("RuntimeError: toy solver").all()
     # drop the failed chunk's part, resume on the cluster with a healthy evaluator
-    (out / "part-00000.parquet").unlink()
+    (out / "parts" / "part-00000.parquet").unlink()
     assert load_campaign_results(out).missing == tuple(range(5))
     resumed = run_campaign(
         campaign,

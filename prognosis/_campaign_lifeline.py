@@ -1,0 +1,156 @@
+"""Campaign worker lifeline: local workers and their forkserver die with the campaign.
+
+A campaign killed with ``kill -9`` (or by the out-of-memory killer) cannot shut its
+worker processes down; without help they would live on, idle, each holding the models
+it set up, and pile up over retries.  So every worker process, and the forkserver the
+workers fork from, asks the kernel for a parent-death signal (Linux ``prctl``
+``PR_SET_PDEATHSIG``, SIGKILL), and a worker also runs a watchdog thread that ends it
+once its parent or the campaign process is gone (all platforms).  The multiprocessing
+resource tracker ends by itself when the last of them has closed its pipe.
+
+Ctrl-C is the campaign process's to handle: the terminal sends SIGINT to the whole
+process group, so workers and the forkserver ignore it (the campaign stops them), and
+the campaign process holds SIGINT blocked while it starts a child
+(:func:`interrupts_deferred`), so that a child never starts with Python's
+KeyboardInterrupt handler armed: a Ctrl-C at any moment prints no traceback from a
+child.
+
+References
+----------
+Linux manual page prctl(2), ``PR_SET_PDEATHSIG``; signal(7) on signal masks and
+dispositions across fork(2) and execve(2).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import ctypes.util
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterator
+
+__all__ = [
+    "PARENT_ENV",
+    "die_with_parent",
+    "forkserver_setup",
+    "ignore_interrupts",
+    "interrupts_deferred",
+    "worker_initializer",
+]
+
+#: Environment variable holding the campaign process id, read by the forkserver.
+PARENT_ENV = "BG_PROGNOSIS_CAMPAIGN_PID"
+_PR_SET_PDEATHSIG = 1
+_WATCH_EVERY_S = 0.25
+
+
+def die_with_parent(parent: int | None = None) -> bool:
+    """Have the kernel SIGKILL this process when its parent process ends (Linux).
+
+    Parameters
+    ----------
+    parent : int or None
+        The expected parent process id; if the parent has already changed (it died
+        before the request took effect), the process exits at once.
+
+    Returns
+    -------
+    bool
+        True if the parent-death signal is set (False on other platforms).
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        ok = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+    if parent is not None and os.getppid() != parent:
+        os._exit(1)
+    return bool(ok)
+
+
+def ignore_interrupts() -> None:
+    """Ignore SIGINT in this process, then unblock it (a pending one is discarded)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+@contextlib.contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """Block SIGINT in the calling thread while it starts child processes.
+
+    A child inherits the signal mask through fork and exec, so it starts with SIGINT
+    blocked until it ignores it (:func:`ignore_interrupts`).  A Ctrl-C that arrives
+    meanwhile is not lost: it is delivered when the block ends (or at once, to another
+    thread of this process).
+
+    Yields
+    ------
+    None
+    """
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not \
+            threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _watch(parent: int, campaign: int) -> None:
+    while True:
+        time.sleep(_WATCH_EVERY_S)
+        if os.getppid() != parent or not _alive(campaign):
+            os._exit(1)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True
+    return True
+
+
+def worker_initializer(campaign: int) -> None:
+    """Set a local worker up to ignore Ctrl-C and to die with the campaign process.
+
+    Runs first in every worker (``ProcessPoolExecutor(initializer=...)``).
+
+    Parameters
+    ----------
+    campaign : int
+        Process id of the campaign process (the worker's parent, or the parent of its
+        forkserver).
+    """
+    ignore_interrupts()
+    parent = os.getppid()
+    die_with_parent(parent)
+    if not _alive(campaign):
+        os._exit(1)
+    threading.Thread(target=_watch, args=(parent, campaign), name="campaign-watchdog",
+                     daemon=True).start()
+
+
+def forkserver_setup() -> None:
+    """Set the forkserver up: ignore Ctrl-C, die with the campaign process.
+
+    Called by :mod:`prognosis._campaign_forkserver`, which the forkserver imports before
+    anything else.
+    """
+    ignore_interrupts()
+    try:
+        parent = int(os.environ.get(PARENT_ENV, ""))
+    except ValueError:
+        parent = None
+    die_with_parent(parent)
