@@ -281,14 +281,34 @@ def _lock_fd(fd: int) -> None:
 
 
 def _holder(fd: int) -> str:
-    """'pid N on HOST' from a held lock file (the holder may still be writing it)."""
-    for _attempt in range(20):
+    """'pid N on HOST' from a held lock file.
+
+    The holder writes the file just after taking the lock, so for a moment the file may
+    be empty or still name the dead run before it: wait for a live pid (on this host).
+    """
+    here = socket.gethostname()
+    for _attempt in range(100):
         try:
             data = json.loads(os.pread(fd, 4096, 0).decode("utf-8"))
-            return f"pid {int(data['pid'])} on {data['host']}"
+            pid, host = int(data["pid"]), str(data["host"])
         except (OSError, ValueError, KeyError, TypeError):
-            time.sleep(0.01)
+            pid, host = -1, here
+        if host != here or _alive(pid):
+            return f"pid {pid} on {host}"
+        time.sleep(0.01)
     return "another process"
+
+
+def _alive(pid: int) -> bool:
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, another user's
+        return True
+    return True
 
 
 def prepare_directory(out: Path, record: dict[str, Any], *, overwrite: bool) -> None:
