@@ -85,10 +85,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _exit(2, argv)
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
+        _forget_interrupt()
         return _exit(130, argv)
     except BrokenPipeError:
         return _exit(0, argv)
     return _exit(code, argv)
+
+
+def _forget_interrupt() -> None:
+    """Keep exit code 130 after a Ctrl-C that was handled.
+
+    CPython 3.11 marks a KeyboardInterrupt that escapes code run from a string by
+    ``exec``/``eval`` (sympy's lambdify, dataclass and namedtuple creation) as unhandled,
+    even when a caller catches it, and ``python -m`` then ends the process by SIGINT
+    instead of with its exit code.  Clear that mark where the interpreter exports it;
+    elsewhere the process ends by SIGINT, which a shell reports as 130 too.
+    """
+    try:
+        import ctypes
+
+        ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt").value = 0
+    except (ImportError, ValueError, AttributeError, OSError):
+        pass
 
 
 def _one_line(msg: str) -> str:

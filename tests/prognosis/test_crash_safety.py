@@ -154,3 +154,25 @@ def test_ctrl_c_of_the_cli_exits_130_with_one_line_and_no_traceback(tmp_path):
             continue
         assert (proc.returncode, err) == (130, "error: interrupted\n")
         assert not left, f"processes of the interrupted run still alive: {left}"
+
+
+INTERRUPTED_IN_EXEC = textwrap.dedent("""
+    import prognosis.cli as cli
+
+    class Parser:
+        def parse_args(self, argv):
+            exec("raise KeyboardInterrupt")  # as a Ctrl-C inside sympy's lambdify
+
+    cli.build_parser = Parser
+    cli.main()
+""")
+
+
+def test_ctrl_c_inside_exec_of_a_string_still_exits_130(tmp_path):
+    """CPython marks a KeyboardInterrupt escaping exec() of a string as unhandled, and
+    ``python -m`` would end by SIGINT (-2) although the CLI handled it."""
+    (tmp_path / "interrupted_cli.py").write_text(INTERRUPTED_IN_EXEC)
+    proc = subprocess.run([sys.executable, "-m", "interrupted_cli"], cwd=tmp_path,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True,
+                          text=True, timeout=60)
+    assert (proc.returncode, proc.stderr) == (130, "error: interrupted\n")
