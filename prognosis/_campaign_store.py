@@ -456,8 +456,9 @@ def write_part(path: Path, table: pa.Table) -> None:
         Its rows.
     """
     with atomic_write(path, "wb") as fh:
-        pq.write_table(table, fh)
-        fh.flush()
+        # Arrow writes the temporary file natively (through a Python file object it is
+        # slower for small parts); fsync of the open handle flushes that inode's data.
+        pq.write_table(table, fh.name)
         os.fsync(fh.fileno())
 
 
