@@ -175,7 +175,7 @@ def main() -> None:
               f"runs, {t_resume:.1f} s last run")
 
         codes: collections.Counter[int] = collections.Counter()
-        tracebacks = not_one_line = left = 0
+        tracebacks = not_one_line = left = late = 0
         latencies = []
         for k in range(args.interrupts):
             token = uuid.uuid4().hex
@@ -191,21 +191,29 @@ def main() -> None:
             t = time.perf_counter()
             os.killpg(proc.pid, signal.SIGINT)
             try:
-                _, err = proc.communicate(timeout=120)
+                doc, err = proc.communicate(timeout=120)
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
-                _, err = proc.communicate()
+                doc, err = proc.communicate()
             latencies.append(time.perf_counter() - t)
             codes[proc.returncode] += 1
-            tracebacks += "Traceback" in err
-            not_one_line += err.count("\n") != 1
+            if proc.returncode == -signal.SIGINT and '"missing": 0' in doc and not err:
+                late += 1  # the run had finished: the signal hit the interpreter's exit
+            else:
+                tracebacks += "Traceback" in err
+                not_one_line += err.count("\n") != 1
+                if (proc.returncode, err) != (130, "error: interrupted\n"):
+                    tail = " | ".join(err.strip().splitlines()[-6:])
+                    print(f"  run {k}: exit {proc.returncode}, stderr ends: {tail}",
+                          flush=True)
             left += leftovers(token)
             shutil.rmtree(run_dir, ignore_errors=True)
         lat = (f"exit {statistics.median(latencies):.2f} s after the signal (median), "
                f"{max(latencies):.2f} s (max)") if latencies else "no run interrupted"
         print(f"Ctrl-C x{args.interrupts}: exit codes {dict(sorted(codes.items()))}, "
               f"tracebacks {tracebacks}, stderr not one line {not_one_line}, leftover "
-              f"processes {left}; {lat}")
+              f"processes {left}; {late} signals came after the run had finished (during "
+              f"the interpreter's exit, which ends by SIGINT); {lat}")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

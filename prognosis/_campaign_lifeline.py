@@ -146,11 +146,14 @@ def forkserver_setup() -> None:
     """Set the forkserver up: ignore Ctrl-C, die with the campaign process.
 
     Called by :mod:`prognosis._campaign_forkserver`, which the forkserver imports before
-    anything else.
+    anything else.  The parent-death signal is asked for only when the server was started
+    from the campaign process's main thread (:data:`PARENT_ENV` holds its pid): the kernel
+    sends it when the starting *thread* ends.  Either way the server also exits once the
+    campaign process is gone and its pipe to it closes (``multiprocessing.forkserver``).
     """
     ignore_interrupts()
     try:
         parent = int(os.environ.get(PARENT_ENV, ""))
-    except ValueError:
-        parent = None
+    except ValueError:  # started from another thread: the server ends when its pipe closes
+        return
     die_with_parent(parent)

@@ -14,6 +14,7 @@ import concurrent.futures as cf
 import contextlib
 import multiprocessing
 import os
+import threading
 import uuid
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -166,7 +167,10 @@ def start_method(mp_context: str, preload: Sequence[str]) -> Any:
         method = "forkserver" if "forkserver" in methods else "spawn"
     ctx = multiprocessing.get_context(method)
     if method == "forkserver":
-        os.environ[PARENT_ENV] = str(os.getpid())
+        # The kernel's parent-death signal follows the thread that starts the server: ask
+        # for it only from the main thread, which lives as long as this process.
+        main = threading.current_thread() is threading.main_thread()
+        os.environ[PARENT_ENV] = str(os.getpid()) if main else ""
         modules = ["prognosis._campaign_forkserver"]
         if preload:
             known = [p for p in os.environ.get(PRELOAD_ENV, "").split(os.pathsep) if p]
@@ -207,9 +211,22 @@ def warm_up_workers(models: Sequence[str], *, mp_context: str = "auto") -> bool:
         return False
     from multiprocessing import forkserver
 
+    _start_resource_tracker()
     with interrupts_deferred():
         forkserver.ensure_running()
     return True
+
+
+def _start_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker now, outside :func:`interrupts_deferred`.
+
+    Starting it unblocks SIGINT in the calling thread (CPython 3.11), which would undo the
+    deferral for the forkserver or worker started right after it.
+    """
+    if os.name == "posix":
+        from multiprocessing import resource_tracker
+
+        resource_tracker.ensure_running()
 
 
 class LocalBackend:
@@ -228,6 +245,7 @@ class LocalBackend:
     """
 
     def __init__(self, workers: int, mp_context: str, preload: Sequence[str] = ()) -> None:
+        _start_resource_tracker()
         self.pool = cf.ProcessPoolExecutor(
             max_workers=workers, mp_context=start_method(mp_context, preload),
             initializer=worker_initializer, initargs=(os.getpid(),),
@@ -265,15 +283,17 @@ class LocalBackend:
         if not abort:
             self.pool.shutdown(wait=True, cancel_futures=True)
             return
-        # The executor has no public way to stop busy workers (before Python 3.14).
+        # The executor has no public way to stop busy workers (before Python 3.14).  Kill
+        # them before the shutdown releases the pool's queues and semaphores: a worker
+        # still starting would fail to attach to them and print a traceback.
         processes = list((getattr(self.pool, "_processes", None) or {}).values())
-        self.pool.shutdown(wait=False, cancel_futures=True)
         for p in processes:
             with contextlib.suppress(Exception):
                 p.kill()
         for p in processes:
             with contextlib.suppress(Exception):
                 p.join(5.0)
+        self.pool.shutdown(wait=False, cancel_futures=True)
 
 
 class DaskBackend:
