@@ -83,26 +83,37 @@ def ignore_interrupts() -> None:
 
 @contextlib.contextmanager
 def interrupts_deferred() -> Iterator[None]:
-    """Block SIGINT in the calling thread while it starts child processes.
+    """Hold Ctrl-C back while the calling (main) thread starts child processes.
 
-    A child inherits the signal mask through fork and exec, so it starts with SIGINT
-    blocked until it ignores it (:func:`ignore_interrupts`).  A Ctrl-C that arrives
-    meanwhile is not lost: it is delivered when the block ends (or at once, to another
-    thread of this process).
+    SIGINT is blocked in the thread, so a child, which inherits the signal mask through
+    fork and exec, starts with it blocked until it ignores it
+    (:func:`ignore_interrupts`); and a SIGINT that reaches the process meanwhile (through
+    another thread) is noted instead of raising KeyboardInterrupt half-way through a
+    child's start (which would leave a child the pool does not know, failing to attach
+    to its queues).  The KeyboardInterrupt is raised when the block ends.
 
     Yields
     ------
     None
     """
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not \
-            threading.main_thread():
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    noted: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, _frame: noted.append(signum))
+    mask = None
+    if hasattr(signal, "pthread_sigmask"):
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)  # a pending SIGINT is noted
+        signal.signal(signal.SIGINT, previous)
+        if noted and callable(previous):
+            previous(signal.SIGINT, None)  # Python's default handler: KeyboardInterrupt
+        elif noted and previous == signal.SIG_DFL:
+            raise KeyboardInterrupt
 
 
 def _watch(parent: int, campaign: int) -> None:

@@ -61,6 +61,13 @@ def wait_gone(token: str, timeout: float = 10.0) -> list[psutil.Process]:
     return left
 
 
+def lock_text(out: Path) -> str:
+    try:
+        return (out / ".campaign.lock").read_text()
+    except OSError:
+        return ""
+
+
 def kill_all(processes: list[psutil.Process]) -> None:
     for p in processes:
         try:
@@ -85,7 +92,11 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_rows(tmp_
         env = dict(os.environ, PYTHONPATH=str(ROOT), BG_CRASH_TEST=token)
         proc = subprocess.Popen([sys.executable, "-c", CAMPAIGN_RUN, str(spec), str(out)],
                                 env=env)
-        time.sleep(rng.uniform(0.3, 2.5))
+        deadline = time.monotonic() + 60.0  # the moments count from the run's start-up
+        while f'"pid": {proc.pid},' not in lock_text(out) and proc.poll() is None:
+            assert time.monotonic() < deadline, "the campaign run did not start"
+            time.sleep(0.01)
+        time.sleep(rng.uniform(0.0, 1.5))
         proc.send_signal(signal.SIGKILL)
         code = proc.wait()
         left = wait_gone(token)
