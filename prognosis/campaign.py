@@ -50,7 +50,7 @@ from __future__ import annotations
 from prognosis._campaign_read import load_campaign, load_campaign_results
 from prognosis._campaign_rows import LABEL_COLUMNS, STATUS_FAILED, STATUS_OK, scenarios_frame
 from prognosis._campaign_run import run_campaign
-from prognosis._campaign_spec import build_campaign, campaign_from_spec
+from prognosis._campaign_build import build_campaign, campaign_from_spec
 from prognosis._campaign_values import (
     Campaign,
     CampaignResult,
@@ -82,7 +82,3 @@ __all__ = [
     "freeze",
     "thaw",
 ]
-
-#: Deprecated alias of :func:`thaw`, kept for callers of the former private name; to be
-#: removed in 0.3.
-_thaw = thaw

@@ -22,8 +22,7 @@ import networkx as nx
 
 # The stored campaign spec is frozen (tuples, read-only mappings); its catalogue is
 # thawed to plain data here, the one place that needs it.
-from prognosis.campaign import CampaignResult, load_campaign_results
-from prognosis.campaign import _thaw as thaw
+from prognosis.campaign import CampaignResult, load_campaign_results, thaw
 from prognosis.catalogue import FaultCatalogue, catalogue_from_dict
 from prognosis.exceptions import CampaignError
 from prognosis.network import PrognosisNetwork

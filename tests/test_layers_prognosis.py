@@ -27,7 +27,12 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("degradation", ("degradation", "rul", "prognostic_metrics")),
     ("structure", ("structure",)),
     ("catalogue", ("catalogue_values", "catalogue")),
-    ("campaign values and store", ("_campaign_store", "campaign")),
+    # campaigns: values and storage, then building, workers, running and reading them
+    ("campaign values and store",
+     ("_campaign_values", "_campaign_rows", "_campaign_store", "_campaign_lifeline",
+      "_campaign_forkserver")),
+    ("campaign building", ("_campaign_build", "_campaign_workers")),
+    ("campaign running", ("_campaign_read", "_campaign_run", "campaign")),
     ("campaign specification", ("spec_values", "campaign_spec")),
     ("evaluator", ("calibration", "_model_setup", "_scenario_batch", "nominal_calibration",
                    "evaluator", "_preload")),
@@ -57,12 +62,7 @@ EXCEPTIONS: dict[tuple[str, str], str] = {}
 
 #: (importer, imported module, name) underscore imports of today's code, to be made
 #: public names by the owners of these modules.
-UNDERSCORE_EXCEPTIONS: dict[tuple[str, str, str], str] = {
-    **{("campaign", "_campaign_store", name): "campaign store helpers, not yet public names"
-       for name in ("_Lock", "_part_files", "_part_number", "_prepare_directory",
-                    "_read_parts", "_read_spec_file", "_write_part")},
-    ("diagnosis_system", "campaign", "_thaw"): "campaign result thawing, not yet public",
-}
+UNDERSCORE_EXCEPTIONS: dict[tuple[str, str, str], str] = {}
 
 
 def _module_name(path: Path) -> str:

@@ -145,10 +145,12 @@ def test_campaign_resumes_without_recomputing(capsys, study, tmp_path):
     argv = ["campaign", "dc_motor", "--faults", study["faults"], "--out", out,
             "--scenarios", "30", "--workers", "0", "--seed", "3", "--no-progress"]
     assert run(capsys, *argv)[0] == 0
-    before = {p.name: p.stat().st_mtime_ns for p in out.glob("part-*.parquet")}
+    before = {p.name: p.stat().st_mtime_ns for p in (out / "parts").glob("part-*.parquet")}
+    assert before, "the campaign's parts live in DIR/parts"
     code, text, _ = run(capsys, *argv)
     assert code == 0 and "0 failed" in text
-    assert {p.name: p.stat().st_mtime_ns for p in out.glob("part-*.parquet")} == before
+    after = {p.name: p.stat().st_mtime_ns for p in (out / "parts").glob("part-*.parquet")}
+    assert after == before
 
 
 def test_run_does_the_whole_job_on_a_small_model(capsys, study, tmp_path):
