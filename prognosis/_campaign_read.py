@@ -11,8 +11,8 @@ from pathlib import Path
 import pandas as pd
 import pyarrow as pa
 
-from prognosis._campaign_rows import STATUS_OK, failed_table
 from prognosis._campaign_build import campaign_from_spec
+from prognosis._campaign_rows import STATUS_OK, failed_table
 from prognosis._campaign_store import read_parts, read_spec_file
 from prognosis._campaign_values import Campaign, CampaignResult, freeze
 from prognosis.exceptions import CampaignError

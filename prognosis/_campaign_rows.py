@@ -137,7 +137,7 @@ def label_table(scenarios: Sequence[FaultScenario]) -> pa.Table:
 
 
 def one_line(text: str) -> str:
-    """``text`` with every run of whitespace (newlines too) as one space.
+    r"""``text`` with every run of whitespace (newlines too) as one space.
 
     Parameters
     ----------
@@ -151,7 +151,7 @@ def one_line(text: str) -> str:
 
     Examples
     --------
-    >>> one_line("a\\n  b")
+    >>> one_line("a\n  b")
     'a b'
     """
     return " ".join(str(text).split())

@@ -86,8 +86,10 @@ def _positions(names: tuple[str, ...]) -> dict[str, int]:
 
 
 class ParameterDraws(Mapping[str, float]):
-    """Monte Carlo parameter values: a name tuple shared by every scenario and a read-only
-    float array per scenario (a dict of floats per scenario is ten times larger).
+    """Monte Carlo parameter values of one scenario.
+
+    A name tuple shared by every scenario and a read-only float array per scenario (a dict
+    of floats per scenario is ten times larger).
 
     Parameters
     ----------
@@ -145,8 +147,9 @@ class ParameterDraws(Mapping[str, float]):
 
 
 def freeze(obj: Any) -> Any:
-    """A read-only copy of a JSON-like structure: mappings become :class:`FrozenMapping`,
-    lists tuples.
+    """A read-only copy of a JSON-like structure.
+
+    Mappings become :class:`FrozenMapping`, lists tuples.
 
     Parameters
     ----------

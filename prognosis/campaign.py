@@ -47,10 +47,10 @@ Ctrl-C and die with the campaign process, even after ``kill -9``.
 
 from __future__ import annotations
 
+from prognosis._campaign_build import build_campaign, campaign_from_spec
 from prognosis._campaign_read import load_campaign, load_campaign_results
 from prognosis._campaign_rows import LABEL_COLUMNS, STATUS_FAILED, STATUS_OK, scenarios_frame
 from prognosis._campaign_run import run_campaign
-from prognosis._campaign_build import build_campaign, campaign_from_spec
 from prognosis._campaign_values import (
     Campaign,
     CampaignResult,

@@ -14,7 +14,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Generator, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -91,8 +91,8 @@ class LogChunk:
     ids : pyarrow.Table
         The id columns of these rows.
     codes : numpy.ndarray
-        ``(rows, len(layout.nodes))`` int8, read-only: the index of the cell's state among the node's
-        states, -1 for an empty cell (node unobserved).
+        ``(rows, len(layout.nodes))`` int8, read-only: the index of the cell's state among
+        the node's states, -1 for an empty cell (node unobserved).
 
     References
     ----------
@@ -171,7 +171,7 @@ def alarm_log_layout(
     *,
     id_columns: Sequence[str] | None = None,
 ) -> AlarmLogLayout:
-    """Read an alarm log's header and sort its columns into id columns and observations.
+    r"""Read an alarm log's header and sort its columns into id columns and observations.
 
     A column is an id column if it is named in ``id_columns`` (or, when that is ``None``,
     if it is one of :data:`FLEET_ID_COLUMNS` and not a node); a node's column observes that
@@ -205,7 +205,7 @@ def alarm_log_layout(
     >>> import tempfile, pathlib
     >>> from prognosis.network import _demo_network
     >>> f = pathlib.Path(tempfile.mkdtemp()) / "log.csv"
-    >>> _ = f.write_text("train,t,R1\\nT1,0.0,0\\n")
+    >>> _ = f.write_text("train,t,R1\nT1,0.0,0\n")
     >>> layout = alarm_log_layout(_demo_network(), f)
     >>> layout.id_columns, layout.nodes
     (('train', 't'), ('R1',))
@@ -258,7 +258,8 @@ def alarm_log_layout(
     return AlarmLogLayout(path, kind, ids, tuple(source[n] for n in ordered), ordered, rows)
 
 
-def _raw_chunks(layout: AlarmLogLayout, chunk_rows: int) -> Iterator[tuple[Any, dict[str, Any]]]:
+def _raw_chunks(layout: AlarmLogLayout, chunk_rows: int
+                ) -> Generator[tuple[Any, dict[str, Any]], None, None]:
     """(id table, {source column: values}) per chunk, in file order."""
     import pyarrow as pa
 
@@ -309,8 +310,10 @@ def _cast_ids(layout: AlarmLogLayout, ids: Any, schema: Any) -> Any:
 
 
 def _numeric(values: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """(small integers, missing mask) of an integer, boolean or integer-valued float column,
-    or (None, None) for any other column."""
+    """(small integers, missing mask) of an integer-like column.
+
+    For an integer, boolean or integer-valued float column; (None, None) for any other.
+    """
     import pyarrow as pa
 
     missing = None
@@ -347,7 +350,7 @@ def _code_column(layout: AlarmLogLayout, net: PrognosisNetwork, node: str, value
         if hi - lo < 4096:
             lookup = np.full(hi - lo + 1, -1, dtype=np.int8)
             for v in (np.flatnonzero(np.bincount((seen - lo).astype(np.intp))) + lo).tolist():
-                text = repr(bool(v)) if boolean else str(v)
+                text: str | None = repr(bool(v)) if boolean else str(v)
                 if text not in states:
                     hit = (ints == v) if missing is None else ((ints == v) & ~missing)
                     row = offset + int(np.flatnonzero(hit)[0])
@@ -386,8 +389,8 @@ def _code_column(layout: AlarmLogLayout, net: PrognosisNetwork, node: str, value
 
 def iter_log_chunks(
     net: PrognosisNetwork, layout: AlarmLogLayout, *, chunk_rows: int = 65_536
-) -> Iterator[LogChunk]:
-    """Read an alarm log chunk by chunk, each observed cell coded as a state index.
+) -> Generator[LogChunk, None, None]:
+    r"""Read an alarm log chunk by chunk, each observed cell coded as a state index.
 
     Parameters
     ----------
@@ -414,7 +417,7 @@ def iter_log_chunks(
     >>> import tempfile, pathlib
     >>> from prognosis.network import _demo_network
     >>> f = pathlib.Path(tempfile.mkdtemp()) / "log.csv"
-    >>> _ = f.write_text("t,R1\\n0,0\\n1,\\n2,1\\n")
+    >>> _ = f.write_text("t,R1\n0,0\n1,\n2,1\n")
     >>> net = _demo_network()
     >>> [c.codes.ravel().tolist() for c in iter_log_chunks(net, alarm_log_layout(net, f),
     ...                                                    chunk_rows=2)]
@@ -491,7 +494,7 @@ def diagnose_log_file(
     chunk_rows: int = 65_536,
     progress: bool = False,
 ) -> FleetBatchResult:
-    """Component posteriors for every row of an alarm log file, streamed to a file.
+    r"""Component posteriors for every row of an alarm log file, streamed to a file.
 
     The log is read ``chunk_rows`` rows at a time; each distinct evidence pattern is
     computed once over the whole log (kept across chunks: memory grows with the number of
@@ -539,7 +542,7 @@ def diagnose_log_file(
     >>> import tempfile, pathlib
     >>> from prognosis.network import _demo_network
     >>> d = pathlib.Path(tempfile.mkdtemp())
-    >>> _ = (d / "log.csv").write_text("train,t,R1\\nT1,0,0\\nT1,1,1\\nT2,1,1\\n")
+    >>> _ = (d / "log.csv").write_text("train,t,R1\nT1,0,0\nT1,1,1\nT2,1,1\n")
     >>> r = diagnose_log_file(_demo_network(), d / "log.csv", d / "post.csv")
     >>> r.rows, r.patterns, r.columns
     (3, 2, ('stator',))
