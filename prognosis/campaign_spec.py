@@ -34,6 +34,7 @@ One ``[campaign]`` table; every key is optional (its default is the generic one)
     [campaign.window]
     duration = 0.5                       # s
     n_points = 501                       # or sample_rate (Hz): n = duration * rate + 1
+    method = "dopri5"                    # or "rodas4" (stiff models), "auto"
     settle = 0.05                        # s before samples count
 
     [campaign.calibration]
@@ -160,6 +161,9 @@ class _Reader:
         return v
 
 
+#: Integration methods of the compiled batch engine a spec may choose.
+BATCH_METHODS: tuple[str, ...] = ("dopri5", "rodas4", "auto")
+
 _TOP = ("description", "faults", "load_parameter", "scenarios", "nominal_share",
         "severity_levels", "onset", "double_faults", "profiles", "operating_points",
         "window", "calibration", "noise", "held_out", "report")
@@ -192,7 +196,8 @@ def _operating_points(r: _Reader, key: str, v: Any, profiles: Mapping[str, float
 
 
 def _window(r: _Reader, v: Any) -> Window:
-    t = r.table("campaign.window", v, ("duration", "n_points", "sample_rate", "settle"))
+    t = r.table("campaign.window", v, ("duration", "n_points", "sample_rate", "settle",
+                                       "method"))
     base = Window()
     duration = r.positive("campaign.window.duration", t.get("duration", base.duration))
     if "n_points" in t and "sample_rate" in t:
@@ -205,7 +210,11 @@ def _window(r: _Reader, v: Any) -> Window:
     settle = r.number("campaign.window.settle", t.get("settle", base.settle),
                       f"a number in [0, {duration:g}) (the window length)",
                       lambda x: 0 <= x < duration)
-    return Window(duration, int(n_points), settle)
+    method = t.get("method", base.method)
+    if method not in BATCH_METHODS:
+        raise r.fail("campaign.window.method",
+                     f"expected one of {', '.join(BATCH_METHODS)}, got {method!r}")
+    return Window(duration, int(n_points), settle, str(method))
 
 
 def _calibration(r: _Reader, v: Any) -> CalibrationSettings:

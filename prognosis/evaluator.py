@@ -345,7 +345,8 @@ class ScenarioEvaluator:
 
 
 def with_references(model: str | PathLike[str], calibration: Calibration,
-                    operating_points: Iterable[OperatingPoint]) -> Calibration:
+                    operating_points: Iterable[OperatingPoint], *,
+                    method: str = "dopri5") -> Calibration:
     """Add the nominal references of more operating points to a calibration.
 
     Thresholds and bands are unchanged (they are per profile); only the start state and
@@ -360,6 +361,8 @@ def with_references(model: str | PathLike[str], calibration: Calibration,
         The calibration.
     operating_points : iterable of OperatingPoint
         Operating points of calibrated profiles.
+    method : str
+        Batch integration method of the reference runs (the campaign's).
 
     Returns
     -------
@@ -380,8 +383,8 @@ def with_references(model: str | PathLike[str], calibration: Calibration,
     True
     """
     setup = model_setup(model)
-    ScenarioEvaluator(str(model), calibration)._check(setup)
-    st = ScenarioEvaluator(str(model), calibration)._settings(setup)
+    ScenarioEvaluator(str(model), calibration, method=method)._check(setup)
+    st = ScenarioEvaluator(str(model), calibration, method=method)._settings(setup)
     refs = dict(calibration.references)
     for op in operating_points:
         if op.profile not in calibration.thresholds:
@@ -497,13 +500,14 @@ def default_campaign(
             n_nominal=spec.calibration.n_nominal if n_nominal is None else n_nominal,
             seed=(seed + spec.calibration.seed_offset if calibration_seed is None
                   else calibration_seed),
-            duration=duration, n_points=n_points, sensor_noise=sensor_noise, spec=spec)
+            duration=duration, n_points=n_points, sensor_noise=sensor_noise, spec=spec,
+            method=spec.window.method)
     for op in ops:
         if op.profile not in calibration.thresholds:
             raise CampaignError(
                 f"operating point {op.name!r}: profile {op.profile!r} is not calibrated; "
                 f"the calibration knows {', '.join(sorted(calibration.thresholds))}")
-    calibration = with_references(model, calibration, ops)
+    calibration = with_references(model, calibration, ops, method=spec.window.method)
     noise = dict(calibration.sensor_noise) if sensor_noise is None else dict(sensor_noise)
     n_onsets = 1 if not isinstance(onset, Sequence) else len(onset)
     if n_monte_carlo is None:
@@ -526,7 +530,8 @@ def default_campaign(
         severities_per_fault=severities_per_fault, seed=seed, double_faults=double_faults,
         onset=onset, operating_points=ops, sensor_noise=noise,
         nominal_monte_carlo=nominal_mc)
-    return campaign, ScenarioEvaluator(str(Path(model).resolve()), calibration)
+    return campaign, ScenarioEvaluator(str(Path(model).resolve()), calibration,
+                                       method=spec.window.method)
 
 
 def training_table(results: CampaignResult | pd.DataFrame, structure: Any) -> pd.DataFrame:

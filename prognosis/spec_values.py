@@ -46,16 +46,21 @@ class Window:
         Samples per window (end points included).
     settle : float
         Seconds after the window start before samples count.
+    method : {"dopri5", "rodas4", "auto"}
+        Integration method of the compiled batch engine for the calibration and every
+        scenario: explicit Dormand-Prince (fastest on non-stiff windows), the implicit
+        Rosenbrock RODAS4 (stiff models), or a choice per batch.
 
     Examples
     --------
-    >>> Window().n_points
-    501
+    >>> Window().n_points, Window().method
+    (501, 'dopri5')
     """
 
     duration: float = 0.5
     n_points: int = 501
     settle: float = 0.05
+    method: str = "dopri5"
 
 
 @dataclass(frozen=True, slots=True)

@@ -20,15 +20,12 @@ and the axle torque.  These tests check that
 
 The table 5.1 windings (200 turns, a 0.3 ohm core resistance in conductance causality,
 1 H winding inertances) give eigenvalues down to -3.2e5 1/s, so the campaigns need an
-implicit solver; the main job's evaluator and calibration default to the explicit
-Dormand-Prince method, hence :func:`implicit_solver` below.
+implicit solver: the campaign specification says ``method = "rodas4"`` in its window.
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -48,24 +45,6 @@ BASE = MODEL_DIR / "dissertation_emu.toml"
 VARIANT = MODEL_DIR / "dissertation_emu_sensors.toml"
 FAULTS = DATA / "faults" / "dissertation_emu.toml"
 SPEC = DATA / "campaigns" / "dissertation_emu.toml"
-
-
-@contextlib.contextmanager
-def implicit_solver(method: str = "rodas4") -> Iterator[None]:
-    """Make the campaign evaluator and the nominal calibration default to ``method``."""
-    import prognosis.evaluator as pe
-    import prognosis.nominal_calibration as nc
-
-    kw = nc.calibrate.__kwdefaults__
-    old_kw, old = kw["method"], pe.ScenarioEvaluator.__init__.__defaults__
-    kw["method"] = method
-    pe.ScenarioEvaluator.__init__.__defaults__ = tuple(
-        method if d == "dopri5" else d for d in old)
-    try:
-        yield
-    finally:
-        kw["method"] = old_kw
-        pe.ScenarioEvaluator.__init__.__defaults__ = old
 
 
 def catalogue_components(path: Path = FAULTS) -> dict[str, list[str]]:
@@ -254,9 +233,8 @@ def test_fault_free_residuals_vanish(model):
 def test_small_main_job_gives_component_probabilities_and_paths(tmp_path):
     from prognosis.pipeline import run_main_job
 
-    with implicit_solver():
-        job = run_main_job(tmp_path / "report", BASE, train_scenarios=150,
-                           test_scenarios=60, workers=1, progress_bars=False)
+    job = run_main_job(tmp_path / "report", BASE, train_scenarios=150,
+                       test_scenarios=60, workers=1, progress_bars=False)
     summary = job.summary()
     probs = summary["example"]["posterior_faulty"]
     for c in ("stator", "rotor", "gearbox", "wheel"):
