@@ -135,7 +135,6 @@ class ResidualEvaluator:
         numpy.ndarray
             Residuals (or scales), shape ``(n_arrs, ..., n)``.
         """
-        from scipy.integrate import cumulative_trapezoid
         from scipy.signal import savgol_filter
 
         t = np.asarray(t, dtype=float)
@@ -171,6 +170,7 @@ class ResidualEvaluator:
             window += 1
         # the step of the uniform grid, exact to rounding even with an epoch offset
         dt = float(t[-1] - t[0]) / (n - 1) if n > 1 else 1.0
+        quad = None
         for node in self._nodes:
             if isinstance(node, _Obs):
                 self._integrate(node, t, env, shape)
@@ -181,7 +181,9 @@ class ResidualEvaluator:
                 out = savgol_filter(vals, window, max(polyorder, node.order), deriv=node.order,
                                     delta=dt, axis=-1, mode="interp")
             else:
-                out = cumulative_trapezoid(vals, t, axis=-1, initial=0.0)
+                if quad is None:
+                    quad = _interval_weights(t, INT_DEGREE)
+                out = _cumulative_integral(vals, *quad)
             env[node.symbol] = out
         argv = self._argv(env)
         res = np.empty((len(self.names), *shape))
@@ -254,6 +256,96 @@ class ResidualEvaluator:
                 x[..., k + 1] = pred
         for j, s in enumerate(ob.states):
             env[s] = x[..., j, :]
+
+
+#: Degree of the interpolating polynomial behind every ``Int(.)``: each sample interval is
+#: integrated exactly for the polynomial through ``INT_DEGREE + 1`` neighbouring samples
+#: (centred where the record allows), a cumulative rule of order ``INT_DEGREE + 1``.  Its
+#: gain error on a sinusoid of ``w dt = 2 pi / 10`` (100 Hz at 1 kHz) is 1.9e-4, against
+#: 3.3e-2 for the trapezoidal rule and 2.3e-3 for the cubic (degree 3) rule.
+INT_DEGREE = 5
+
+
+def _interval_weights(t: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """Quadrature weights of every sample interval from an interpolating polynomial.
+
+    The interval ``[t_k, t_k+1]`` is integrated exactly for the polynomial through the
+    ``p + 1`` samples ``t_s .. t_s+p`` with ``s = clip(k - (p - 1)//2, 0, n - 1 - p)``
+    and ``p = min(degree, n - 1)`` (Newton-Cotes-type weights of a sliding Lagrange
+    interpolant; W. H. Press, S. A. Teukolsky, W. T. Vetterling, B. P. Flannery,
+    *Numerical Recipes*, 3rd ed., Cambridge University Press 2007, sec. 4.1).  With two
+    samples this is the trapezoidal rule, with three a quadratic (Simpson-type) rule.
+    Non-uniform grids get their own weights (one small Vandermonde solve per interval, in
+    coordinates local to the interval); a uniform grid one set of weights.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Increasing sample times, shape ``(n,)`` with ``n >= 1``.
+    degree : int
+        Wanted polynomial degree (at least 1).
+
+    Returns
+    -------
+    start : numpy.ndarray
+        Index of the first stencil sample of every interval, shape ``(n - 1,)``.
+    weights : numpy.ndarray
+        Weights of the stencil samples, shape ``(n - 1, p + 1)`` (in time units).
+    """
+    n = t.shape[-1]
+    if n < 2:
+        return np.zeros(0, dtype=np.intp), np.zeros((0, 1))
+    p = min(degree, n - 1)
+    k = np.arange(n - 1)
+    start = np.clip(k - (p - 1) // 2, 0, n - 1 - p)
+    h = np.diff(t)
+    moments = 1.0 / np.arange(1, p + 2)  # int_0^1 u^j du
+    href = float(t[-1] - t[0]) / (n - 1)
+    if np.all(np.abs(h - href) <= 1e-9 * abs(href)):
+        # uniform: only the offset of the interval within its stencil varies (at the ends)
+        w = np.empty((n - 1, p + 1))
+        for off in np.unique(k - start):
+            u = np.arange(p + 1, dtype=float) - off
+            sel = (k - start) == off
+            w[sel] = np.linalg.solve(np.vander(u, p + 1, increasing=True).T, moments) * href
+        return start, w
+    idx = start[:, None] + np.arange(p + 1)[None, :]
+    u = (t[idx] - t[:-1, None]) / h[:, None]  # interval -> [0, 1]
+    v = np.swapaxes(u[:, :, None] ** np.arange(p + 1)[None, None, :], 1, 2)
+    w = np.linalg.solve(v, np.broadcast_to(moments, (n - 1, p + 1))[..., None])[..., 0]
+    return start, w * h[:, None]
+
+
+def _cumulative_integral(y: np.ndarray, start: np.ndarray, weights: np.ndarray
+                         ) -> np.ndarray:
+    """Cumulative integral from the first sample by the interval weights, along the last axis.
+
+    Parameters
+    ----------
+    y : numpy.ndarray
+        Samples, shape ``(..., n)``.
+    start, weights : numpy.ndarray
+        From :func:`_interval_weights` on the same grid.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``Int_t0^t_k y``, shape ``(..., n)``, zero at the first sample.
+    """
+    out = np.zeros(y.shape)
+    if y.shape[-1] < 2:
+        return out
+    seg = np.zeros((*y.shape[:-1], y.shape[-1] - 1))
+    k = np.arange(start.size)
+    offset = k - start
+    for off in np.unique(offset):
+        # the intervals with one stencil offset are contiguous: slices, not fancy indexing
+        sel = np.flatnonzero(offset == off)
+        a, b = int(sel[0]), int(sel[-1]) + 1
+        for j in range(weights.shape[1]):
+            seg[..., a:b] += weights[a:b, j] * y[..., a - off + j: b - off + j]
+    np.cumsum(seg, axis=-1, out=out[..., 1:])
+    return out
 
 
 def _lambdify(args: Sequence[sympy.Symbol], expr: Any) -> Any:

@@ -365,3 +365,78 @@ def test_time_stamps_too_coarse_for_the_step(motor_data):
     d = _frame(motor_data, t=1e11 + motor_data["t"].to_numpy())
     with pytest.raises(DataError, match="subtract the start time"):
         evaluate_residuals(evaluator("dc_motor"), d)
+
+
+# ----------------------------------------------------------------------------------
+# Int(.) quadrature on the sample grid
+# ----------------------------------------------------------------------------------
+
+def _quadrature(y, t):
+    import bg_core._residual_evaluator as evaluator_module
+
+    start, weights = evaluator_module._interval_weights(t, evaluator_module.INT_DEGREE)
+    return evaluator_module._cumulative_integral(y, start, weights)
+
+
+@pytest.mark.parametrize("uniform", [True, False])
+def test_int_of_a_sinusoid_beats_the_trapezoid(uniform):
+    """Int cos(w t) with ten samples per period (100 Hz at 1 kHz, w dt = 2 pi / 10).
+
+    The trapezoidal rule's gain error is 1 - (w dt / 2) / tan(w dt / 2) = 3.3 %; the
+    sliding degree-5 interpolant's is 1.9e-4 (W. H. Press et al., *Numerical Recipes*,
+    3rd ed., 2007, sec. 4.1).  Over 20 periods the largest error against the exact
+    integral, relative to its amplitude 1/w, is below 5e-4 (measured 2.9e-4) and at least
+    50 times below the trapezoid's; on a grid jittered by up to 20 % of the step below
+    1.5e-3 (measured 7.8e-4), again at least 50 times below the trapezoid's.
+    """
+    from scipy.integrate import cumulative_trapezoid
+
+    w = 2 * np.pi * 100.0
+    t = np.arange(201) / 1000.0
+    if not uniform:
+        rng = np.random.default_rng(7)
+        t = t + np.r_[0.0, rng.uniform(-2e-4, 2e-4, t.size - 2), 0.0]
+    exact = np.sin(w * t) / w
+    new = np.abs(_quadrature(np.cos(w * t), t) - exact).max() * w
+    trap = np.abs(cumulative_trapezoid(np.cos(w * t), t, initial=0.0) - exact).max() * w
+    assert trap > 0.02
+    assert new < (5e-4 if uniform else 1.5e-3)
+    assert new * 50 < trap
+
+
+@pytest.mark.parametrize("n", [3, 4, 6, 7, 50])
+def test_int_is_exact_for_low_degree_polynomials(n):
+    """Simpson's rule integrates a cubic exactly over a pair of equal intervals (to
+    rounding), a quadratic everywhere; with four or more samples every interval is exact
+    for a cubic, with six or more for a quintic.  Uniform and non-uniform grids, with a
+    batch axis."""
+    rng = np.random.default_rng(n)
+    grids = (np.linspace(0.0, 2.0, n), np.sort(np.r_[0.0, rng.uniform(0.0, 2.0, n - 2), 2.0]))
+    for uniform, t in zip((True, False), grids, strict=True):
+        y = np.stack([1.0 - 2.0 * t + 0.5 * t**2 - 0.7 * t**3, t**5 - t**4])
+        exact = np.stack([t - t**2 + t**3 / 6 - 0.175 * t**4, t**6 / 6 - t**5 / 5])
+        got = _quadrature(y, t)
+        assert got.shape == y.shape
+        if n == 3:  # one quadratic; on a uniform grid Simpson's rule, exact for a cubic
+            if uniform:
+                assert abs(got[0, -1] - exact[0, -1]) < 1e-12
+            quad = _quadrature(np.stack([t**2 - t, 3.0 + 0 * t]), t)
+            assert np.allclose(quad, np.stack([t**3 / 3 - t**2 / 2, 3.0 * t]), rtol=0,
+                               atol=1e-12)
+            continue
+        assert np.allclose(got[0], exact[0], rtol=0, atol=1e-12)
+        if n >= 6:
+            assert np.allclose(got[1], exact[1], rtol=0, atol=1e-11)
+
+
+def test_int_on_short_records_and_batches():
+    """One sample: zero; two: the trapezoid; a batch axis is the same as lane by lane."""
+    assert np.array_equal(_quadrature(np.array([[3.0], [4.0]]), np.array([1.0])),
+                          np.zeros((2, 1)))
+    got = _quadrature(np.array([[1.0, 3.0]]), np.array([0.0, 0.5]))
+    assert np.allclose(got, [[0.0, 1.0]])
+    t = np.linspace(0.0, 1.0, 31)
+    y = np.stack([np.sin(3 * t), np.exp(t), t**2])
+    batch = _quadrature(y, t)
+    for k in range(3):
+        assert np.array_equal(batch[k], _quadrature(y[k], t))
