@@ -2,15 +2,22 @@
 
 Every ``D(.)`` of a measured expression becomes a Savitzky-Golay smoothing
 differentiator (``scipy.signal.savgol_filter``; ``D(D(x))`` as one second-order filter),
-every ``Int(.)`` cumulative trapezoidal quadrature from the first sample, to which the
-storage state's initial value ``x(0)`` is added, and every observer (a storage state
-integrated from known signals) the trapezoidal rule, implicit where its dynamics are
-linear.  The public entry points are re-exported by :mod:`bg_core.residuals`.
+every ``Int(.)`` cumulative quadrature from the first sample, to which the storage state's
+initial value ``x(0)`` is added, and every observer (a storage state integrated from known
+signals) the trapezoidal rule, implicit where its dynamics are linear.  The quadrature
+integrates each sample interval exactly for the polynomial of degree ``INT_DEGREE`` (5)
+through the neighbouring samples [2]_: sixth order, exact for quintics, the trapezoidal
+rule on two samples and a quadratic on three.  The trapezoidal rule it replaces has a gain
+error of ``-(w dt)^2/12`` on a sinusoid, -3.3 % at 100 Hz sampled at 1 kHz; this rule's is
+-1.9e-4.  The public entry points are re-exported by :mod:`bg_core.residuals`.
 
 References
 ----------
 .. [1] A. Savitzky, M. J. E. Golay, "Smoothing and differentiation of data by simplified
    least squares procedures", *Analytical Chemistry* 36(8) (1964) 1627-1639.
+.. [2] W. H. Press, S. A. Teukolsky, W. T. Vetterling, B. P. Flannery, *Numerical
+   Recipes: The Art of Scientific Computing*, 3rd ed., Cambridge University Press (2007),
+   sec. 4.1 (interpolatory quadrature of Newton-Cotes type).
 """
 
 from __future__ import annotations
@@ -332,6 +339,8 @@ def _cumulative_integral(y: np.ndarray, start: np.ndarray, weights: np.ndarray
     numpy.ndarray
         ``Int_t0^t_k y``, shape ``(..., n)``, zero at the first sample.
     """
+    from scipy.ndimage import correlate1d
+
     out = np.zeros(y.shape)
     if y.shape[-1] < 2:
         return out
@@ -342,6 +351,11 @@ def _cumulative_integral(y: np.ndarray, start: np.ndarray, weights: np.ndarray
         # the intervals with one stencil offset are contiguous: slices, not fancy indexing
         sel = np.flatnonzero(offset == off)
         a, b = int(sel[0]), int(sel[-1]) + 1
+        if b - a > 16 and np.all(weights[a:b] == weights[a]):  # uniform grid: one filter
+            size = weights.shape[1]
+            seg[..., a:b] = correlate1d(y, weights[a], axis=-1, mode="constant",
+                                        origin=int(off) - size // 2)[..., a:b]
+            continue
         for j in range(weights.shape[1]):
             seg[..., a:b] += weights[a:b, j] * y[..., a - off + j: b - off + j]
     np.cumsum(seg, axis=-1, out=out[..., 1:])

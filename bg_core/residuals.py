@@ -8,12 +8,13 @@ record, its checks and repairs), :mod:`bg_core._thresholds` and
 An ARR is evaluated on a record (a time column and named signals) by a compiled,
 vectorised evaluator: every ``D(.)`` of a measured expression by a Savitzky-Golay
 smoothing differentiator (``scipy.signal.savgol_filter``; ``D(D(x))`` as one second-order
-filter), every ``Int(.)`` by cumulative trapezoidal quadrature from the first sample, to
-which the storage state's initial value ``x(0)`` is added, and every observer (a storage
-state integrated from known signals) by the trapezoidal rule, implicit where its dynamics
-are linear.  Known inputs come from the record when it has a column for them, otherwise
-from the model's expression of time.  Signals may carry leading batch dimensions (many runs
-at once, time last).
+filter), every ``Int(.)`` by cumulative quadrature from the first sample (each sample
+interval exact for the degree-5 polynomial through its neighbouring samples: sixth order;
+the trapezoid on two samples), to which the storage state's initial value ``x(0)`` is
+added, and every observer (a storage state integrated from known signals) by the
+trapezoidal rule, implicit where its dynamics are linear.  Known inputs come from the
+record when it has a column for them, otherwise from the model's expression of time.
+Signals may carry leading batch dimensions (many runs at once, time last).
 
 Thresholds are fixed (from nominal records: ``k`` standard deviations, or a quantile that
 sets the false-alarm rate) or adaptive (from the parameter tolerances, by first-order
