@@ -17,8 +17,9 @@ reproduces the campaign evaluator's set-up (``prognosis/evaluator.py``):
 * the ARRs are evaluated with nominal parameters (the known load), the start state as the
   initial values, and ``settle = 0.05`` s dropped, at 1 kHz (today) and, for the window
   tests, on the 1 kHz record interpolated by a cubic spline onto an ``--upsample`` times
-  finer grid (the trapezoidal integrals of the flux ARRs lose 3.3 % of a 100 Hz
-  fundamental at 1 kHz), then read back on the 1 kHz grid.
+  finer grid (made for the trapezoidal ``Int``, which lost 3.3 % of a 100 Hz fundamental
+  at 1 kHz; the evaluator's degree-5 rule loses 1.9e-4, so ``--upsample 1`` suffices for
+  the quadrature), then read back on the 1 kHz grid.
 
 Decisions compared, each calibrated on nominal windows of calibration seeds and measured
 on windows of other (held-out) seeds:
@@ -230,10 +231,11 @@ def build_harness() -> Harness:
 def upsample(te: np.ndarray, Y: np.ndarray, factor: int) -> tuple[np.ndarray, np.ndarray]:
     """Cubic-spline interpolation of the readings onto a ``factor`` times finer grid.
 
-    The ARR evaluator integrates by the trapezoidal rule, whose gain error on a sinusoid
-    is about ``-(w dt)^2/12``: -3.3 % at 100 Hz sampled at 1 kHz, i.e. a deterministic
-    residual of tens of volts in the flux ARRs at cruise.  Evaluating on a finer grid
-    (the monitor's own processing of the 1 kHz record) divides it by ``factor^2``.
+    Made for a trapezoidal ``Int``, whose gain error on a sinusoid is about
+    ``-(w dt)^2/12``: -3.3 % at 100 Hz sampled at 1 kHz, i.e. a deterministic residual of
+    tens of volts in the flux ARRs at cruise (96 V RMS in ``G_a``); a finer grid divides it
+    by ``factor^2``.  The evaluator's degree-5 interpolatory rule has a gain error of
+    1.9e-4 there (3.6 V RMS in ``G_a`` at cruise on the 1 kHz grid, noise-free).
     """
     from scipy.interpolate import CubicSpline
 
