@@ -271,6 +271,9 @@ class ResidualEvaluator:
 #: gain error on a sinusoid of ``w dt = 2 pi / 10`` (100 Hz at 1 kHz) is 1.9e-4, against
 #: 3.3e-2 for the trapezoidal rule and 2.3e-3 for the cubic (degree 3) rule.
 INT_DEGREE = 5
+#: Largest ``sum |w| / h`` of an interval's weights on a non-uniform grid before it falls
+#: back to the trapezoid (the uniform grid's largest is 2.35, at the record's ends).
+_MAX_WEIGHT_GAIN = 4.0
 
 
 def _interval_weights(t: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarray]:
@@ -283,7 +286,9 @@ def _interval_weights(t: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarra
     *Numerical Recipes*, 3rd ed., Cambridge University Press 2007, sec. 4.1).  With two
     samples this is the trapezoidal rule, with three a quadratic (Simpson-type) rule.
     Non-uniform grids get their own weights (one small Vandermonde solve per interval, in
-    coordinates local to the interval); a uniform grid one set of weights.
+    coordinates local to the interval), and an interval whose weights would amplify noise
+    (``sum |w| > 4 h``, a tiny step among wide ones) keeps the trapezoid; a uniform grid
+    has one set of weights.
 
     Parameters
     ----------
@@ -320,6 +325,15 @@ def _interval_weights(t: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarra
     u = (t[idx] - t[:-1, None]) / h[:, None]  # interval -> [0, 1]
     v = np.swapaxes(u[:, :, None] ** np.arange(p + 1)[None, None, :], 1, 2)
     w = np.linalg.solve(v, np.broadcast_to(moments, (n - 1, p + 1))[..., None])[..., 0]
+    # noise gain: where the interpolant's weights are large and of alternating sign (a
+    # tiny step among wide ones), the interval falls back to the trapezoid; on a uniform
+    # grid sum |w| is at most 2.35 h (at the record's ends)
+    bad = ~(np.abs(w).sum(axis=1) <= _MAX_WEIGHT_GAIN)
+    if np.any(bad):
+        off = (k - start)[bad]
+        w[bad] = 0.0
+        w[np.flatnonzero(bad), off] = 0.5
+        w[np.flatnonzero(bad), off + 1] = 0.5
     return start, w * h[:, None]
 
 

@@ -408,10 +408,12 @@ def test_int_of_a_sinusoid_beats_the_trapezoid(uniform):
 def test_int_is_exact_for_low_degree_polynomials(n):
     """Simpson's rule integrates a cubic exactly over a pair of equal intervals (to
     rounding), a quadratic everywhere; with four or more samples every interval is exact
-    for a cubic, with six or more for a quintic.  Uniform and non-uniform grids, with a
-    batch axis."""
+    for a cubic, with six or more for a quintic.  Uniform and jittered (non-uniform, steps
+    within 20 % of the mean) grids, with a batch axis."""
     rng = np.random.default_rng(n)
-    grids = (np.linspace(0.0, 2.0, n), np.sort(np.r_[0.0, rng.uniform(0.0, 2.0, n - 2), 2.0]))
+    step = 2.0 / (n - 1)
+    jitter = np.r_[0.0, rng.uniform(-0.2, 0.2, n - 2), 0.0] * step
+    grids = (np.linspace(0.0, 2.0, n), np.linspace(0.0, 2.0, n) + jitter)
     for uniform, t in zip((True, False), grids, strict=True):
         y = np.stack([1.0 - 2.0 * t + 0.5 * t**2 - 0.7 * t**3, t**5 - t**4])
         exact = np.stack([t - t**2 + t**3 / 6 - 0.175 * t**4, t**6 / 6 - t**5 / 5])
@@ -440,3 +442,21 @@ def test_int_on_short_records_and_batches():
     batch = _quadrature(y, t)
     for k in range(3):
         assert np.array_equal(batch[k], _quadrature(y[k], t))
+
+
+def test_int_on_a_clustered_grid_does_not_amplify_noise():
+    """A burst of tiny steps among wide ones: no interval weight exceeds 4 times its step
+    (the trapezoid's is 1), so white noise is not amplified, and the integral of a smooth
+    signal is still at least as accurate as the trapezoid's."""
+    from scipy.integrate import cumulative_trapezoid
+
+    import bg_core._residual_evaluator as evaluator_module
+
+    t = np.unique(np.r_[np.linspace(0.0, 1.0, 20), np.linspace(0.5, 0.5001, 10)])
+    start, weights = evaluator_module._interval_weights(t, evaluator_module.INT_DEGREE)
+    assert np.all(np.abs(weights).sum(axis=1) <= 4.0 * np.diff(t) * (1 + 1e-12))
+    w = 2 * np.pi * 5.0
+    exact = np.sin(w * t) / w
+    new = np.abs(_quadrature(np.cos(w * t), t) - exact).max()
+    trap = np.abs(cumulative_trapezoid(np.cos(w * t), t, initial=0.0) - exact).max()
+    assert new <= trap
