@@ -18,7 +18,9 @@ Signals may carry leading batch dimensions (many runs at once, time last).
 
 Thresholds are fixed (from nominal records: ``k`` standard deviations, or a quantile that
 sets the false-alarm rate) or adaptive (from the parameter tolerances, by first-order
-sensitivities of each ARR, ``a(t) = sum |dr/dtheta| * tol * |theta|``, REFERENCES B.6).
+sensitivities of each ARR, ``a(t) = sum |dr/dtheta| * tol * |theta|``; Djeziri, Merzouki,
+Ould Bouamama, Dauphin-Tanguy, "Robust fault diagnosis by using bond graph approach",
+IEEE/ASME Trans. Mechatronics 12(6), 2007).
 The coherence vector is ``|r_j(t)| > threshold_j(t)``; isolation compares it with the rows
 of the fault signature matrix.
 
