@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import networkx as nx
 import sympy
 
-from bg_core._operators import D, Int, T, implicit_root, initial_symbol
+from bg_core._operators import D, Int, T, implicit_root
 from bg_core._relations import (
     PRIORITY_INTEGRAL,
     PRIORITY_SENSED_BALANCE,
@@ -380,7 +380,7 @@ def _find_loop(
 
 
 def _total_derivative(expr: sympy.Expr, rates: Mapping[sympy.Symbol, sympy.Symbol],
-                      consts: set[sympy.Symbol]) -> sympy.Expr:
+                      consts: frozenset[sympy.Symbol]) -> sympy.Expr:
     """d/dt of an expression by the chain rule; integrated states get rate symbols."""
     out = sympy.Integer(0)
     for s in sorted(expr.free_symbols, key=str):
@@ -459,9 +459,8 @@ def _find_dynamic(
         vset = {match_r[ri] for ri in members}
         if all(u in known or u in vset for ri in members for u in rels[ri].unknowns):
             comps.append((len(members), members[0], members))
-    params = {sympy.Symbol(p) for p in m.param_order}
     for _, _, members in sorted(comps):
-        found = _observer_block(m, members, match_r, known, params)
+        found = _observer_block(m, members, match_r, known)
         if found is not None:
             states, sol, rates = found
             return members, {ri: match_r[ri] for ri in members}, states, sol, rates
@@ -469,7 +468,7 @@ def _find_dynamic(
 
 
 def _observer_block(m: RelationModel, members: list[int], match_r: Mapping[int, str],
-                    known: set[str], params: set[sympy.Symbol]
+                    known: set[str]
                     ) -> tuple[list[str], dict[str, sympy.Expr], list[sympy.Expr]] | None:
     rels = m.relations
     int_rel = [ri for ri in members if ri in m.rate_state and match_r[ri] == m.rate_state[ri]]
@@ -477,7 +476,7 @@ def _observer_block(m: RelationModel, members: list[int], match_r: Mapping[int, 
     alg = [ri for ri in members if ri not in int_rel]
     others = [match_r[ri] for ri in alg]
     rate_sym = {m.symbols[st]: sympy.Dummy(f"rate_{st}") for st in states}
-    consts = set(params) | {initial_symbol(v) for v in m.variables}
+    consts = m.constant_symbols
     sol: dict[str, sympy.Expr] = {}
     if alg:
         inner = rank_relations(m, subset=alg, integral=False, given=(*known, *states), blocks=True)

@@ -155,6 +155,23 @@ class RelationModel:
     input_order: tuple[str, ...]
     _solutions: dict[tuple[int, str], tuple[sympy.Expr, str, bool] | None] = field(
         default_factory=dict)
+    _param_symbols: frozenset[sympy.Symbol] | None = None
+    _constant_symbols: frozenset[sympy.Symbol] | None = None
+
+    @property
+    def param_symbols(self) -> frozenset[sympy.Symbol]:
+        """The symbols of ``param_order`` (built once: every relation solve reads them)."""
+        if self._param_symbols is None:
+            self._param_symbols = frozenset(sympy.Symbol(p) for p in self.param_order)
+        return self._param_symbols
+
+    @property
+    def constant_symbols(self) -> frozenset[sympy.Symbol]:
+        """The parameter symbols and the initial value ``x(0)`` of every variable."""
+        if self._constant_symbols is None:
+            self._constant_symbols = self.param_symbols | {
+                initial_symbol(v) for v in self.variables}
+        return self._constant_symbols
 
     def solve(self, ri: int, var: str) -> tuple[sympy.Expr, str, bool] | None:
         """Solve relation ``ri`` for ``var`` (cached).
@@ -526,6 +543,7 @@ def build_relation_model(
     for r in relations:
         for u in r.unknowns:
             var_owner.setdefault(u, []).append(r.owner)
+    faulted = {f for r in relations for f in r.faults}
     return RelationModel(
         relations=relations,
         index={r.id: i for i, r in enumerate(relations)},
@@ -545,7 +563,7 @@ def build_relation_model(
         sensors=tuple(sensors),
         known_inputs=known_inputs,
         unknown_inputs=unknown,
-        parameters=tuple(p for p in params if any(p in r.faults for r in relations)),
+        parameters=tuple(p for p in params if p in faulted),
         param_order=params,
         input_order=inputs,
     )
@@ -572,6 +590,17 @@ def replace_operators(expr: sympy.Expr) -> tuple[sympy.Expr, dict[sympy.Symbol, 
     return expr.xreplace(rep), {v: k for k, v in rep.items()}
 
 
+def _linear_coeff(term: sympy.Expr, v: sympy.Symbol) -> sympy.Expr:
+    """``d term / d v``; a product with ``v`` as a single plain factor is read directly."""
+    if term == v:
+        return sympy.Integer(1)
+    if term.is_Mul:
+        others = [a for a in term.args if a != v]
+        if len(others) == len(term.args) - 1 and all(v not in a.free_symbols for a in others):
+            return sympy.Mul(*others)
+    return sympy.diff(term, v)
+
+
 def _solve_relation(m: RelationModel, ri: int, var: str) -> tuple[sympy.Expr, str, bool] | None:
     rel = m.relations[ri]
     if var not in m.solvable[ri]:
@@ -585,13 +614,15 @@ def _solve_relation(m: RelationModel, ri: int, var: str) -> tuple[sympy.Expr, st
     if v not in expr.free_symbols:
         return None  # the variable only appears under an operator
     sol: sympy.Expr | None = None
-    coeff = sympy.diff(expr, v)
+    # only the terms of a sum that contain v contribute to its derivative: a junction
+    # balance of many bonds is differentiated term by term (the same canonical sum)
+    coeff = (sympy.Add(*(_linear_coeff(t, v) for t in expr.args if v in t.free_symbols))
+             if expr.is_Add else _linear_coeff(expr, v))
     safe = False
     if v not in coeff.free_symbols and coeff != 0:
         rest = expr.xreplace({v: sympy.Integer(0)})
         sol = -rest / coeff
-        params = {sympy.Symbol(p) for p in m.param_order}
-        safe = coeff.free_symbols <= params
+        safe = coeff.free_symbols <= m.param_symbols
     elif sympy.count_ops(expr) <= 60:
         try:
             sols = sympy.solve(expr, v, dict=False)

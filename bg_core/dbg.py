@@ -312,8 +312,8 @@ def fault_order(dbg: DiagnosticBondGraph) -> tuple[str, ...]:
     >>> fault_order(diagnostic_bond_graph(load_example("dc_motor")))[-2:]
     ('i_a', 'w')
     """
-    return (*dbg.parameters, *(u for u in dbg.known_inputs
-                               if any(u in r.faults for r in dbg.relations)),
+    faulted = {f for r in dbg.relations for f in r.faults}
+    return (*dbg.parameters, *(u for u in dbg.known_inputs if u in faulted),
             *(s.name for s in dbg.sensors))
 
 
@@ -490,8 +490,8 @@ def diagnostic_bond_graph(
 def _make_dbg(bg: BondGraph, m: RelationModel, causality: str) -> DiagnosticBondGraph:
     ranking = rank_relations(m, integral=causality == "mixed")
     over, mvars = mplus(incidence(m, range(len(m.relations))))
-    unresolved = tuple(v for v in m.variables if v not in ranking.known
-                       and any(v in r.unknowns for r in m.relations))
+    unknowns = {u for r in m.relations for u in r.unknowns}
+    unresolved = tuple(v for v in m.variables if v not in ranking.known and v in unknowns)
     incomplete = tuple(m.relations[ri].id for ri in ranking.pending if ri in over
                        and any(u not in ranking.known for u in m.relations[ri].unknowns))
     return DiagnosticBondGraph(
@@ -502,7 +502,7 @@ def _make_dbg(bg: BondGraph, m: RelationModel, causality: str) -> DiagnosticBond
         known_inputs=m.known_inputs,
         unknown_inputs=m.unknown_inputs,
         parameters=m.parameters,
-        variables=tuple(v for v in m.variables if any(v in r.unknowns for r in m.relations)),
+        variables=tuple(v for v in m.variables if v in unknowns),
         relations=tuple(m.relations),
         assignments=tuple(ranking.assignments),
         residuals=MappingProxyType(_arr_names(m, ranking.residuals)),
