@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import heapq
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import networkx as nx
 import sympy
@@ -140,6 +140,21 @@ class Ranking:
     pending: list[int]
     observers: list[Observer]
     groups: list[tuple[str, ...]]
+    _by_var: dict[str, Assignment] | None = field(default=None, repr=False, compare=False)
+    _group_of: dict[str, tuple[str, ...]] | None = field(default=None, repr=False,
+                                                         compare=False)
+
+    def assignment_of(self) -> dict[str, Assignment]:
+        """The assignment that computes each variable (built once, read-only)."""
+        if self._by_var is None:
+            self._by_var = {a.variable: a for a in self.assignments}
+        return self._by_var
+
+    def group_of(self) -> dict[str, tuple[str, ...]]:
+        """The jointly computed block (loop or observer) of each variable in one."""
+        if self._group_of is None:
+            self._group_of = {v: lp for lp in self.groups for v in lp}
+        return self._group_of
 
 
 def rank_relations(
@@ -648,11 +663,8 @@ def residual_support(m: RelationModel, ranking: Ranking, ri: int) -> tuple[set[i
         The positions of the relations in the support (``ri`` included) and the
         variables they compute.
     """
-    by_var = {a.variable: a for a in ranking.assignments}
-    loop_of: dict[str, tuple[str, ...]] = {}
-    for lp in ranking.groups:
-        for v in lp:
-            loop_of[v] = lp
+    by_var = ranking.assignment_of()
+    loop_of = ranking.group_of()
     seen_r = {ri}
     seen_v: set[str] = set()
     stack = [u for u in m.relations[ri].unknowns]

@@ -37,6 +37,7 @@ from bg_core._relations import RelationModel
 from bg_core._structural import isolating_mso_sets, mso_sets
 from bg_core.dbg import (
     DiagnosticBondGraph,
+    base_ranking,
     diagnostic_bond_graph,
     fault_order,
     relation_model,
@@ -212,7 +213,8 @@ def _resolve(m: RelationModel, ranking: Ranking, consts: frozenset[sympy.Symbol]
 
 def _make_arr(dbg: DiagnosticBondGraph, m: RelationModel, ranking: Ranking, ri: int, name: str,
               resolved: Mapping[str, sympy.Expr], consts: frozenset[sympy.Symbol],
-              expand: bool, observers: Sequence[Observer] = ()) -> ARR:
+              expand: bool, observers: Sequence[Observer] = (),
+              order: tuple[str, ...] | None = None) -> ARR:
     rel = m.relations[ri]
     sub = {m.symbols[u]: resolved[u] for u in rel.unknowns if u in resolved}
     rmap = {m.symbols[st]: r for ob in observers for st, r in zip(ob.states, ob.rates,
@@ -221,7 +223,8 @@ def _make_arr(dbg: DiagnosticBondGraph, m: RelationModel, ranking: Ranking, ri: 
     support, _ = residual_support(m, ranking, ri)
     free = {s.name for s in expr.free_symbols}
     sensor_names = [s.name for s in m.sensors]
-    order = fault_order(dbg)
+    if order is None:
+        order = fault_order(dbg)
     faults = {f for rj in support for f in m.relations[rj].faults}
     elements: list[str] = []
     for rj in sorted(support):
@@ -365,14 +368,15 @@ def derive_arrs(
         dbg = diagnostic_bond_graph(model, sensors=sensors, unknown_inputs=unknown_inputs,
                                     causality=causality)
     m = relation_model(dbg)
-    ranking = rank_relations(m, integral=dbg.causality == "mixed")
+    ranking = base_ranking(dbg)
     consts = _constants(m)
     resolved, observers = _resolve(m, ranking, consts)
+    order = fault_order(dbg)
     arrs = tuple(_make_arr(dbg, m, ranking, m.index[rid], name, resolved, consts, expand,
-                           observers) for name, rid in dbg.residuals.items())
+                           observers, order) for name, rid in dbg.residuals.items())
     incomplete = tuple(
         _make_arr(dbg, m, ranking, m.index[rid], f"incomplete_{m.relations[m.index[rid]].owner}",
-                  resolved, consts, expand, observers) for rid in dbg.incomplete)
+                  resolved, consts, expand, observers, order) for rid in dbg.incomplete)
     used = {o for a in arrs for o in a.observers}
     return ARRSet(dbg.name, arrs, "base", dbg.causality, dbg.structural_redundancy,
                   incomplete, dbg.unresolved, 0, dbg,

@@ -96,6 +96,7 @@ __all__ = [
     "initial_symbol",
     "fault_order",
     "relation_model",
+    "base_ranking",
 ]
 
 
@@ -168,6 +169,7 @@ class DiagnosticBondGraph:
     structural_redundancy: int
     causality: str
     _model: RelationModel = field(repr=False, compare=False)
+    _ranking: Ranking | None = field(default=None, repr=False, compare=False)
 
     def relation(self, rid: str) -> Relation:
         """The relation with that identifier.
@@ -343,6 +345,27 @@ def relation_model(dbg: DiagnosticBondGraph) -> RelationModel:
     return dbg._model
 
 
+def base_ranking(dbg: DiagnosticBondGraph) -> Ranking:
+    """The ranking of all relations a diagnostic bond graph was built from.
+
+    The base ARRs are derived from it; it is shared, never copied, and must not be
+    changed.
+
+    Parameters
+    ----------
+    dbg : DiagnosticBondGraph
+        The diagnostic bond graph.
+
+    Returns
+    -------
+    Ranking
+        The ranking of every relation in the graph's causality.
+    """
+    if dbg._ranking is None:
+        return rank_relations(dbg._model, integral=dbg.causality == "mixed")
+    return dbg._ranking
+
+
 def _relation_sources(m: RelationModel, r: Relation, exclude: str | None) -> list[str]:
     out = []
     for s in sorted((x.name for x in r.expr.free_symbols), key=str):
@@ -515,6 +538,7 @@ def _make_dbg(bg: BondGraph, m: RelationModel, causality: str) -> DiagnosticBond
         structural_redundancy=len(over) - len(mvars),
         causality=causality,
         _model=m,
+        _ranking=ranking,
     )
 
 
