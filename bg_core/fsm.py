@@ -183,14 +183,14 @@ class FaultSignatureMatrix:
         """
         if self.level == "component":
             return self
-        order: list[str] = []
-        for c in self.components:
-            if c not in order:
-                order.append(c)
+        positions: dict[str, list[int]] = {}  # component -> its rows, first seen first
+        for i, c in enumerate(self.components):
+            positions.setdefault(c, []).append(i)
+        order = list(positions)
         rows = []
         members = {}
         for c in order:
-            idx = [i for i, x in enumerate(self.components) if x == c]
+            idx = positions[c]
             rows.append(self.matrix[idx].any(axis=0))
             members[c] = tuple(self.faults[i] for i in idx)
         mat = np.array(rows, dtype=bool).reshape(len(order), len(self.residuals))
@@ -243,11 +243,14 @@ def _make(model: str, faults: tuple[str, ...], residuals: tuple[str, ...], mat: 
           members: Mapping[str, tuple[str, ...]]) -> FaultSignatureMatrix:
     mat = mat.astype(bool).reshape(len(faults), len(residuals))
     mb: np.ndarray = np.asarray(mat.any(axis=1), dtype=bool)
-    ib = np.zeros(len(faults), dtype=bool)
-    for i in range(len(faults)):
-        if mb[i]:
-            same = (mat == mat[i]).all(axis=1)
-            ib[i] = int(same.sum()) == 1
+    # a detectable fault is isolable when no other row has its signature: count the
+    # rows of each signature once instead of comparing every row with every other
+    keys = [np.packbits(r).tobytes() for r in mat]
+    count: dict[bytes, int] = {}
+    for k in keys:
+        count[k] = count.get(k, 0) + 1
+    ib = np.array([bool(mb[i]) and count[keys[i]] == 1 for i in range(len(faults))],
+                  dtype=bool)
     return FaultSignatureMatrix(model, faults, residuals, _ro(mat), kinds, comps, level,
                                 MappingProxyType(dict(members)), _ro(mb), _ro(ib))
 
@@ -356,10 +359,13 @@ def fault_signature_matrix(
         rows = list(faults)
     cols = arrs.names
     mat = np.zeros((len(rows), len(cols)), dtype=bool)
+    row_of: dict[str, list[int]] = {}
+    for i, f in enumerate(rows):
+        row_of.setdefault(f, []).append(i)
     for j, a in enumerate(arrs):
-        fs = set(a.faults if signature == "analytical" else a.structural_faults)
-        for i, f in enumerate(rows):
-            mat[i, j] = f in fs
+        for f in set(a.faults if signature == "analytical" else a.structural_faults):
+            for i in row_of.get(f, ()):
+                mat[i, j] = True
     fsm = _make(dbg.name, tuple(rows), tuple(cols), mat, tuple(kind_of[f] for f in rows),
                 tuple(comps[f] for f in rows), "fault", {f: (f,) for f in rows})
     return fsm.by_component() if by == "component" else fsm
