@@ -145,13 +145,25 @@ class Ranking:
                                                          compare=False)
 
     def assignment_of(self) -> dict[str, Assignment]:
-        """The assignment that computes each variable (built once, read-only)."""
+        """The assignment that computes each variable (built once, read-only).
+
+        Returns
+        -------
+        dict
+            Variable name to its :class:`Assignment`.
+        """
         if self._by_var is None:
             self._by_var = {a.variable: a for a in self.assignments}
         return self._by_var
 
     def group_of(self) -> dict[str, tuple[str, ...]]:
-        """The jointly computed block (loop or observer) of each variable in one."""
+        """The jointly computed block (loop or observer) of each variable in one.
+
+        Returns
+        -------
+        dict
+            Variable name to the variables of its block (the last block that has it).
+        """
         if self._group_of is None:
             self._group_of = {v: lp for lp in self.groups for v in lp}
         return self._group_of
