@@ -32,12 +32,12 @@ from __future__ import annotations
 
 import heapq
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import networkx as nx
 import sympy
 
-from bg_core._operators import D, Int, T, implicit_root, initial_symbol
+from bg_core._operators import D, Int, T, implicit_root
 from bg_core._relations import (
     PRIORITY_INTEGRAL,
     PRIORITY_SENSED_BALANCE,
@@ -140,6 +140,33 @@ class Ranking:
     pending: list[int]
     observers: list[Observer]
     groups: list[tuple[str, ...]]
+    _by_var: dict[str, Assignment] | None = field(default=None, repr=False, compare=False)
+    _group_of: dict[str, tuple[str, ...]] | None = field(default=None, repr=False,
+                                                         compare=False)
+
+    def assignment_of(self) -> dict[str, Assignment]:
+        """The assignment that computes each variable (built once, read-only).
+
+        Returns
+        -------
+        dict
+            Variable name to its :class:`Assignment`.
+        """
+        if self._by_var is None:
+            self._by_var = {a.variable: a for a in self.assignments}
+        return self._by_var
+
+    def group_of(self) -> dict[str, tuple[str, ...]]:
+        """The jointly computed block (loop or observer) of each variable in one.
+
+        Returns
+        -------
+        dict
+            Variable name to the variables of its block (the last block that has it).
+        """
+        if self._group_of is None:
+            self._group_of = {v: lp for lp in self.groups for v in lp}
+        return self._group_of
 
 
 def rank_relations(
@@ -380,7 +407,7 @@ def _find_loop(
 
 
 def _total_derivative(expr: sympy.Expr, rates: Mapping[sympy.Symbol, sympy.Symbol],
-                      consts: set[sympy.Symbol]) -> sympy.Expr:
+                      consts: frozenset[sympy.Symbol]) -> sympy.Expr:
     """d/dt of an expression by the chain rule; integrated states get rate symbols."""
     out = sympy.Integer(0)
     for s in sorted(expr.free_symbols, key=str):
@@ -459,9 +486,8 @@ def _find_dynamic(
         vset = {match_r[ri] for ri in members}
         if all(u in known or u in vset for ri in members for u in rels[ri].unknowns):
             comps.append((len(members), members[0], members))
-    params = {sympy.Symbol(p) for p in m.param_order}
     for _, _, members in sorted(comps):
-        found = _observer_block(m, members, match_r, known, params)
+        found = _observer_block(m, members, match_r, known)
         if found is not None:
             states, sol, rates = found
             return members, {ri: match_r[ri] for ri in members}, states, sol, rates
@@ -469,7 +495,7 @@ def _find_dynamic(
 
 
 def _observer_block(m: RelationModel, members: list[int], match_r: Mapping[int, str],
-                    known: set[str], params: set[sympy.Symbol]
+                    known: set[str]
                     ) -> tuple[list[str], dict[str, sympy.Expr], list[sympy.Expr]] | None:
     rels = m.relations
     int_rel = [ri for ri in members if ri in m.rate_state and match_r[ri] == m.rate_state[ri]]
@@ -477,7 +503,7 @@ def _observer_block(m: RelationModel, members: list[int], match_r: Mapping[int, 
     alg = [ri for ri in members if ri not in int_rel]
     others = [match_r[ri] for ri in alg]
     rate_sym = {m.symbols[st]: sympy.Dummy(f"rate_{st}") for st in states}
-    consts = set(params) | {initial_symbol(v) for v in m.variables}
+    consts = m.constant_symbols
     sol: dict[str, sympy.Expr] = {}
     if alg:
         inner = rank_relations(m, subset=alg, integral=False, given=(*known, *states), blocks=True)
@@ -649,11 +675,8 @@ def residual_support(m: RelationModel, ranking: Ranking, ri: int) -> tuple[set[i
         The positions of the relations in the support (``ri`` included) and the
         variables they compute.
     """
-    by_var = {a.variable: a for a in ranking.assignments}
-    loop_of: dict[str, tuple[str, ...]] = {}
-    for lp in ranking.groups:
-        for v in lp:
-            loop_of[v] = lp
+    by_var = ranking.assignment_of()
+    loop_of = ranking.group_of()
     seen_r = {ri}
     seen_v: set[str] = set()
     stack = [u for u in m.relations[ri].unknowns]

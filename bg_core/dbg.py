@@ -96,6 +96,7 @@ __all__ = [
     "initial_symbol",
     "fault_order",
     "relation_model",
+    "base_ranking",
 ]
 
 
@@ -168,6 +169,7 @@ class DiagnosticBondGraph:
     structural_redundancy: int
     causality: str
     _model: RelationModel = field(repr=False, compare=False)
+    _ranking: Ranking | None = field(default=None, repr=False, compare=False)
 
     def relation(self, rid: str) -> Relation:
         """The relation with that identifier.
@@ -312,8 +314,8 @@ def fault_order(dbg: DiagnosticBondGraph) -> tuple[str, ...]:
     >>> fault_order(diagnostic_bond_graph(load_example("dc_motor")))[-2:]
     ('i_a', 'w')
     """
-    return (*dbg.parameters, *(u for u in dbg.known_inputs
-                               if any(u in r.faults for r in dbg.relations)),
+    faulted = {f for r in dbg.relations for f in r.faults}
+    return (*dbg.parameters, *(u for u in dbg.known_inputs if u in faulted),
             *(s.name for s in dbg.sensors))
 
 
@@ -341,6 +343,27 @@ def relation_model(dbg: DiagnosticBondGraph) -> RelationModel:
     True
     """
     return dbg._model
+
+
+def base_ranking(dbg: DiagnosticBondGraph) -> Ranking:
+    """The ranking of all relations a diagnostic bond graph was built from.
+
+    The base ARRs are derived from it; it is shared, never copied, and must not be
+    changed.
+
+    Parameters
+    ----------
+    dbg : DiagnosticBondGraph
+        The diagnostic bond graph.
+
+    Returns
+    -------
+    Ranking
+        The ranking of every relation in the graph's causality.
+    """
+    if dbg._ranking is None:
+        return rank_relations(dbg._model, integral=dbg.causality == "mixed")
+    return dbg._ranking
 
 
 def _relation_sources(m: RelationModel, r: Relation, exclude: str | None) -> list[str]:
@@ -490,8 +513,8 @@ def diagnostic_bond_graph(
 def _make_dbg(bg: BondGraph, m: RelationModel, causality: str) -> DiagnosticBondGraph:
     ranking = rank_relations(m, integral=causality == "mixed")
     over, mvars = mplus(incidence(m, range(len(m.relations))))
-    unresolved = tuple(v for v in m.variables if v not in ranking.known
-                       and any(v in r.unknowns for r in m.relations))
+    unknowns = {u for r in m.relations for u in r.unknowns}
+    unresolved = tuple(v for v in m.variables if v not in ranking.known and v in unknowns)
     incomplete = tuple(m.relations[ri].id for ri in ranking.pending if ri in over
                        and any(u not in ranking.known for u in m.relations[ri].unknowns))
     return DiagnosticBondGraph(
@@ -502,7 +525,7 @@ def _make_dbg(bg: BondGraph, m: RelationModel, causality: str) -> DiagnosticBond
         known_inputs=m.known_inputs,
         unknown_inputs=m.unknown_inputs,
         parameters=m.parameters,
-        variables=tuple(v for v in m.variables if any(v in r.unknowns for r in m.relations)),
+        variables=tuple(v for v in m.variables if v in unknowns),
         relations=tuple(m.relations),
         assignments=tuple(ranking.assignments),
         residuals=MappingProxyType(_arr_names(m, ranking.residuals)),
@@ -515,6 +538,7 @@ def _make_dbg(bg: BondGraph, m: RelationModel, causality: str) -> DiagnosticBond
         structural_redundancy=len(over) - len(mvars),
         causality=causality,
         _model=m,
+        _ranking=ranking,
     )
 
 
