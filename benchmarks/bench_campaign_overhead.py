@@ -3,8 +3,9 @@
 Run: ``python benchmarks/bench_campaign_overhead.py [--scenarios N] [--cost-ms C]``.
 
 The evaluator does no simulation: it spends ``--cost-ms`` per scenario in a busy loop,
-standing in for the compiled batch engine (0.74 ms per scenario at the limit measured in
-REFERENCES.md I), and reports the time it spent in a ``evaluator_s`` column.  For each
+standing in for the compiled batch engine (0.74 ms per scenario, the engine's measured
+limit on this class of machine: generated C, 16 scenarios as SIMD lanes, one process per
+core), and reports the time it spent in a ``evaluator_s`` column.  For each
 run the script prints the wall time per scenario, the evaluator's own time per scenario
 (summed over workers) and, for runs in this process (``workers=0``), the overhead: wall
 minus evaluator time, i.e. result checks, labels, Arrow conversion and Parquet writes,

@@ -42,7 +42,7 @@ class ARR:
     sensors, inputs, parameters : tuple of str
         Measured signals, known inputs and parameters in ``expr``.
     faults : tuple of str
-        Signature (REFERENCES B.5): the fault candidates (parameters, known inputs,
+        Signature (Samantaray & Ould Bouamama 2008): the fault candidates (parameters, known inputs,
         sensors) that appear in the ARR after elimination, including in the dynamics of
         the observers it uses.
     support : tuple of str
@@ -259,7 +259,7 @@ def _tex_name(name: str) -> str:
 
 
 def arr_latex(arr: ARR) -> str:
-    """An ARR in LaTeX, ``<expr> = 0``.
+    r"""An ARR in LaTeX, ``<expr> = 0``.
 
     Parameters
     ----------
@@ -276,7 +276,7 @@ def arr_latex(arr: ARR) -> str:
     >>> from bg_core.arr import derive_arrs
     >>> from bg_core.examples import load_example
     >>> arr_latex(derive_arrs(load_example("dc_motor"))[1])
-    '- J \\\\frac{d w}{dt} + \\\\Psi i_{a} - TL - b w = 0'
+    '- J \\frac{d w}{dt} + \\Psi i_{a} - TL - b w = 0'
     """
     names = {s: sympy.Symbol(_tex_name(s.name)) for s in arr.expr.free_symbols}
     return f"{sympy.latex(arr.expr.xreplace(names))} = 0"

@@ -308,9 +308,9 @@ def fault_signature_matrix(
         ``"fault"`` (default) or ``"component"``.
     signature : str
         ``"analytical"`` (default): a fault marks an ARR when it appears in the ARR after
-        elimination (REFERENCES B.5).  ``"structural"``: when it belongs to a relation
-        used to derive it (the view of structural analysis; equal unless a parameter
-        cancels out).
+        elimination (Samantaray & Ould Bouamama, *Model-based Process Supervision*,
+        2008).  ``"structural"``: when it belongs to a relation used to derive it (the
+        view of structural analysis; equal unless a parameter cancels out).
 
     Returns
     -------

@@ -100,8 +100,6 @@ logger = logging.getLogger(__name__)
 
 
 
-
-
 def build_prognosis_network(
     structure: nx.DiGraph,
     cpds: Mapping[str, TableCPD],
@@ -690,17 +688,7 @@ def _demo_network() -> PrognosisNetwork:
     """Two-node network (stator -> R1) used by the docstring examples."""
     structure = nx.DiGraph([("stator", "R1")])
     nx.set_node_attributes(structure, {"stator": "component", "R1": "residual"}, "layer")
-    return build_prognosis_network(
-        structure,
-        {
-            "stator": TableCPD("stator", ("ok", "faulty"), np.array([0.99, 0.01])),
-            "R1": TableCPD(
-                "R1",
-                ("0", "1"),
-                np.array([[0.95, 0.1], [0.05, 0.9]]),
-                parents=("stator",),
-                parent_states=(("ok", "faulty"),),
-            ),
-        },
-        name="demo",
-    )
+    cpds = {"stator": TableCPD("stator", ("ok", "faulty"), np.array([0.99, 0.01])),
+            "R1": TableCPD("R1", ("0", "1"), np.array([[0.95, 0.1], [0.05, 0.9]]),
+                           parents=("stator",), parent_states=(("ok", "faulty"),))}
+    return build_prognosis_network(structure, cpds, name="demo")

@@ -74,7 +74,9 @@ BAD = [
      "campaign.window.sample_rate: give n_points or sample_rate, not both"),
     ("[campaign.window]\nlength = 1\n",
      "campaign.window.length: unknown key; expected one of duration, n_points, sample_rate, "
-     "settle"),
+     "settle, method"),
+    ("[campaign.window]\nmethod = \"rk4\"\n",
+     "campaign.window.method: expected one of dopri5, rodas4, auto, got 'rk4'"),
     ("[campaign]\nnominal_share = 1\n",
      "campaign.nominal_share: expected a number in [0, 1), got 1"),
     ("[campaign]\nseverity_levels = true\n",
