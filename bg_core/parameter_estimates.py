@@ -26,10 +26,29 @@ from bg_core.exceptions import DataError
 from bg_core.fileio import readonly
 
 __all__ = ["ParameterEstimate", "LeastSquaresFit", "estimate_parameter", "fit_window",
-           "arr_regressor"]
+           "arr_regressor", "series_array"]
 
 
-def _arr(x: Any, what: str) -> np.ndarray:
+def series_array(x: Any, what: str) -> np.ndarray:
+    """``x`` as a float array with time on its last (non-empty) axis.
+
+    Parameters
+    ----------
+    x : array_like
+        Samples, time on the last axis, any leading batch axes.
+    what : str
+        The caller, for the message.
+
+    Returns
+    -------
+    numpy.ndarray
+        The float array.
+
+    Raises
+    ------
+    DataError
+        If ``x`` is a scalar or has no samples.
+    """
     a = np.asarray(x, dtype=float)
     if a.ndim == 0 or a.shape[-1] == 0:
         raise DataError(f"{what}: expected an array with time on the last axis, found shape "
@@ -96,7 +115,8 @@ def estimate_parameter(a: Any, b: Any, *, sigma: float | None = None,
     >>> round(float(est.theta), 12)
     2.5
     """
-    aa, bb = np.broadcast_arrays(_arr(a, "estimate_parameter a"), _arr(b, "estimate_parameter b"))
+    aa, bb = np.broadcast_arrays(series_array(a, "estimate_parameter a"),
+                                 series_array(b, "estimate_parameter b"))
     aa, bb = aa[..., int(skip):], bb[..., int(skip):]
     if aa.shape[-1] < 2:
         raise DataError(f"estimate_parameter: {aa.shape[-1]} samples after skip={skip}")
@@ -171,7 +191,7 @@ def fit_window(y: Any, regressors: Sequence[Any], *, skip: int = 0,
     """
     if not regressors:
         raise DataError("fit_window: need at least one regressor")
-    yy = _arr(y, "fit_window")
+    yy = series_array(y, "fit_window")
     X = np.stack(np.broadcast_arrays(*[np.asarray(r, dtype=float) for r in regressors], yy)[:-1],
                  axis=-1)[..., int(skip):, :]
     yy = yy[..., int(skip):]

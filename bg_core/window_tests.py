@@ -57,6 +57,7 @@ from bg_core.parameter_estimates import (
     arr_regressor,
     estimate_parameter,
     fit_window,
+    series_array,
 )
 
 __all__ = [
@@ -87,14 +88,6 @@ __all__ = [
 LOW, NORMAL, HIGH = -1, 0, 1
 #: Labels of the direction codes, for tables and network states.
 DIRECTION_LABELS: Mapping[int, str] = {LOW: "low", NORMAL: "normal", HIGH: "high"}
-
-
-def _arr(x: Any, what: str) -> np.ndarray:
-    a = np.asarray(x, dtype=float)
-    if a.ndim == 0 or a.shape[-1] == 0:
-        raise DataError(f"{what}: expected an array with time on the last axis, found shape "
-                        f"{a.shape}")
-    return a
 
 
 # --------------------------------------------------------------------------- statistics
@@ -164,7 +157,7 @@ def state_variable_filter(x: Any, dt: float, omega: float, order: int = 2) -> np
     if not (dt > 0 and omega > 0 and int(order) >= 1):
         raise DataError(f"state_variable_filter: need dt > 0, omega > 0 and order >= 1, "
                         f"found {dt!r}, {omega!r}, {order!r}")
-    y = _arr(x, "state_variable_filter")
+    y = series_array(x, "state_variable_filter")
     e = math.exp(-omega * dt)
     b, a = [1.0 - e], [1.0, -e]
     for _ in range(int(order)):
@@ -210,7 +203,7 @@ def window_statistics(r: Any, *, dt: float | None = None, omega: float | None = 
     >>> float(s.mean[0]), float(s.rms[0])
     (0.0, 1.0)
     """
-    x = _arr(r, "window_statistics")
+    x = series_array(r, "window_statistics")
     if omega is not None:
         if dt is None:
             raise DataError("window_statistics: a filter (omega) needs the sample interval dt")
@@ -250,7 +243,7 @@ def block_means(r: Any, block: int) -> np.ndarray:
     >>> block_means(np.arange(7.0), 3).tolist()
     [1.0, 4.0]
     """
-    x = _arr(r, "block_means")
+    x = series_array(r, "block_means")
     m = x.shape[-1] // int(block) if block >= 1 else 0
     if m == 0:
         raise DataError(f"block_means: {x.shape[-1]} samples hold no block of {block}")
@@ -325,7 +318,7 @@ def cusum(x: Any, *, drift: float, h: float | None = None, mu0: float = 0.0,
     """
     if not (drift > 0 and sigma > 0):
         raise DataError(f"cusum: need drift > 0 and sigma > 0, found {drift!r}, {sigma!r}")
-    z = (_arr(x, "cusum") - mu0) / sigma
+    z = (series_array(x, "cusum") - mu0) / sigma
     k = 0.5 * drift
     gp = np.zeros(z.shape[:-1])
     gm = np.zeros(z.shape[:-1])
@@ -441,7 +434,7 @@ def glr(x: Any, *, mu0: float = 0.0, sigma: float = 1.0, min_length: int = 1) ->
     """
     if not sigma > 0:
         raise DataError(f"glr: need sigma > 0, found {sigma!r}")
-    z = (_arr(x, "glr") - mu0) / sigma
+    z = (series_array(x, "glr") - mu0) / sigma
     n = z.shape[-1]
     c = np.concatenate([np.zeros((*z.shape[:-1], 1)), np.cumsum(z, axis=-1)], axis=-1)
     best = np.full(z.shape[:-1], -1.0)
