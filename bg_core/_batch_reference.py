@@ -123,7 +123,8 @@ def simulate_reference(eqs: StateEquations, ids: list[Any], P: np.ndarray, X0: n
             nfev[s] += res.nfev
             if not res.success:
                 status[s] = res.status if res.status < 0 else -1
-                messages[s] = res.message
+                reached = float(res.t[-1]) if len(res.t) else t_a
+                messages[s] = f"the reference solver stopped at t = {reached:.6g} s: {res.message}"
                 break
             for i in sel:
                 j = int(np.searchsorted(res.t, te[i]))
